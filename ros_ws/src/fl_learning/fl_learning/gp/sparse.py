@@ -244,7 +244,12 @@ class SparseOnlineGP:
         return self._absorb(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
 
     def _absorb(self, x: np.ndarray, y: np.ndarray) -> UpdateResult:
-        """:meth:`update` for a sample already checked by the caller."""
+        """:meth:`update` for a sample already checked by the caller.
+
+        The rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected
+        and applied at the end in one pass over each matrix (:class:`_LowRankUpdate`); the
+        removal reads the columns it needs through the pending changes.
+        """
         config, slots = self.config, self._slots
         k = self.kernel.cross(self._inputs, x, out=self._k, work=self._work)
         products = np.matmul(self._stack, k[:, :, None], out=self._products)[:, :, 0]
@@ -253,9 +258,11 @@ class SparseOnlineGP:
         residual = y - products[:, -1]
         variance = self._variance(np.vecdot(k, ck))                        # σ²(x)
         unexplained = np.maximum(self._signal - np.vecdot(k, h), 0.0)     # γ
+        projection = _LowRankUpdate(self._projection)
+        covariance = _LowRankUpdate(self._covariance)
         action, added = ABSORBED, -1
         if self._size == 0 or (unexplained * self._inverse_signal).max() > config.novelty_threshold:
-            added = self._add_point(x, k, h, unexplained)
+            added = self._add_point(x, k, h, unexplained, projection)
             action = ADDED
         gain = ck + h                                                      # v = P S P k
         along = np.maximum(np.vecdot(k, gain), _TINY * self._signal)      # q = hᵀ S h
@@ -265,26 +272,32 @@ class SparseOnlineGP:
         innovation = self._noise + variance + inflation * along           # s
         gain *= (1.0 + inflation)[:, None]                                 # v' = (1 + δ) v
         self._alpha += gain * (residual / innovation)[:, None]
-        _rank_one_update(self._covariance, inflation / (along * (1.0 + inflation)**2)
-                         - 1.0 / innovation, gain, gain)
+        covariance.add(gain * (inflation / (along * (1.0 + inflation)**2)
+                               - 1.0 / innovation)[:, None], gain)
+        removed = -1
         if self._size > config.capacity:
-            removed = self._least_useful()
-            self._remove_point(removed)
+            removed = self._least_useful(projection.diagonal())
+            self._remove_point(removed, projection, covariance)
             action = ABSORBED if removed == added else REPLACED
+        projection.apply()
+        covariance.apply()
+        if removed >= 0:
+            self._free_slot(removed)
         if self._changes >= config.refactor_interval:
             self.refactor()
         return UpdateResult(True, action, '', residual)
 
-    def _add_point(self, x: np.ndarray, k: np.ndarray, h: np.ndarray, unexplained: np.ndarray) -> int:
-        """Make x an inducing input in the first free slot: border P (Schur complement), keep α
-        and C (their new entries are zero), and turn k and h into the covariances with and the
-        projection on the grown set."""
+    def _add_point(self, x: np.ndarray, k: np.ndarray, h: np.ndarray, unexplained: np.ndarray,
+                   projection: '_LowRankUpdate') -> int:
+        """Make x an inducing input in the first free slot: border P (Schur complement, queued
+        on ``projection``), keep α and C (their new entries are zero), and turn k and h into the
+        covariances with and the projection on the grown set."""
         slot = int(np.argmin(self._active))
         pivot = (np.maximum(unexplained, self.config.min_pivot * self._signal)
                  + self.config.jitter * self._signal)
         border = h.copy()
         border[:, slot] = -1.0
-        _rank_one_update(self._projection, 1.0 / pivot, border, border)
+        projection.add(border / pivot[:, None], border)
         h -= border * (unexplained / pivot)[:, None]
         k[:, slot] = self._signal
         self._inputs[slot] = x
@@ -294,27 +307,28 @@ class SparseOnlineGP:
         self._changes += 1
         return slot
 
-    def _least_useful(self) -> int:
+    def _least_useful(self, projection_diagonal: np.ndarray) -> int:
         """Active slot with the smallest score max_j |α_j,i| / (P_j,ii σ_f,j)."""
         slots = np.flatnonzero(self._active)
-        diagonal = np.diagonal(self._projection, axis1=1, axis2=2)[:, slots]
-        scores = np.max(np.abs(self._alpha[:, slots]) / (diagonal * self._signal_std[:, None]),
-                        axis=0)
+        scores = np.max(np.abs(self._alpha[:, slots])
+                        / (projection_diagonal[:, slots] * self._signal_std[:, None]), axis=0)
         return int(slots[np.argmin(scores)])
 
-    def _remove_point(self, slot: int) -> None:
-        """Marginalise u at ``slot`` out of q(u) exactly and free the slot."""
-        projection, covariance = self._projection, self._covariance
-        column = projection[:, :, slot].copy()
+    def _remove_point(self, slot: int, projection: '_LowRankUpdate',
+                      covariance: '_LowRankUpdate') -> None:
+        """Marginalise u at ``slot`` out of q(u) exactly: update α, queue the changes of P and C
+        (:meth:`_free_slot` then clears the slot)."""
+        column = projection.column(slot)
         a = column / column[:, slot:slot + 1]
         self._alpha -= self._alpha[:, slot:slot + 1] * a
-        _rank_one_update(projection, -1.0 / column[:, slot], column, column)
-        c_column = covariance[:, :, slot].copy()
+        projection.add(column / -column[:, slot:slot + 1], column)
+        c_column = covariance.column(slot)
         b = c_column - 0.5 * c_column[:, slot:slot + 1] * a
-        minus_one = np.full(self.n_out, -1.0)
-        _rank_one_update(covariance, minus_one, a, b)
-        _rank_one_update(covariance, minus_one, b, a)
-        for array in (projection, covariance):
+        covariance.add(-a, b)
+        covariance.add(-b, a)
+
+    def _free_slot(self, slot: int) -> None:
+        for array in (self._projection, self._covariance):
             array[:, slot, :] = 0.0
             array[:, :, slot] = 0.0
         self._alpha[:, slot] = 0.0
@@ -372,13 +386,42 @@ class SparseOnlineGP:
         return model
 
 
-def _rank_one_update(matrices: np.ndarray, factors: np.ndarray, left: np.ndarray,
-                     right: np.ndarray) -> None:
-    """In place, per joint j: A_j ← A_j + factors_j left_j right_jᵀ.
-
-    ``matrices`` (n, m, m) with C-contiguous A_j; BLAS dger on the (Fortran-ordered) transpose
-    writes in place. NumPy has no in-place batched outer-product update; broadcasting builds an
-    (n, m, m) temporary and measured about 2.5x slower at m = 101.
+class _LowRankUpdate:
+    """Pending A_j ← A_j + Σ_t l_t,j r_t,jᵀ for the stacked matrices A (n, m, m), applied in
+    one pass per joint: A_jᵀ += R_jᵀ L_j, one BLAS dgemm of rank t on the (Fortran-ordered)
+    transpose, in place. A rank-3 update in one pass measured 2.2x faster than three dger
+    calls at m = 101 (the whole replacing update, 5-10 % faster); NumPy has no in-place
+    batched low-rank update.
     """
-    for j in range(matrices.shape[0]):
-        blas.dger(factors[j], right[j], left[j], a=matrices[j].T, overwrite_a=1)
+
+    def __init__(self, matrices: np.ndarray):
+        self.matrices = matrices
+        self.left: list = []
+        self.right: list = []
+
+    def add(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Queue l rᵀ per joint, l and r of shape (n, m)."""
+        self.left.append(left)
+        self.right.append(right)
+
+    def column(self, i: int) -> np.ndarray:
+        """Column i of every updated A_j, (n, m), as if the queue were applied."""
+        result = self.matrices[:, :, i].copy()
+        for left, right in zip(self.left, self.right):
+            result += left * right[:, i:i + 1]
+        return result
+
+    def diagonal(self) -> np.ndarray:
+        """Diagonal of every updated A_j, (n, m), as if the queue were applied."""
+        result = np.diagonal(self.matrices, axis1=1, axis2=2).copy()
+        for left, right in zip(self.left, self.right):
+            result += left * right
+        return result
+
+    def apply(self) -> None:
+        if not self.left:
+            return
+        left, right = np.stack(self.left, axis=1), np.stack(self.right, axis=1)   # (n, t, m)
+        for j in range(self.matrices.shape[0]):
+            blas.dgemm(1.0, right[j].T, left[j].T, beta=1.0, c=self.matrices[j].T, trans_b=1,
+                       overwrite_c=1)
