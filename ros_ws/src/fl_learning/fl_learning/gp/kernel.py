@@ -5,7 +5,7 @@ For joint j (paper §4.1: "a squared exponential kernel is employed")::
     k_j(x, x') = σ_f,j² exp(-½ Σ_d (x_d - x'_d)² / ℓ_j,d²)
 
 All joints share the inputs, so one evaluation against a set of points Z returns every joint's
-covariances at once: ``exp((Z - x)² W + log σ_f²)`` with W = -1 / (2 ℓ²)ᵀ of shape (d, n_out),
+covariances at once: ``exp(W (Z - x)²ᵀ + log σ_f²)`` with W = -1 / (2 ℓ²) of shape (n_out, d),
 one small matrix product for all joints. Distances are formed as differences (not by expanding
 the square), so a point's covariance with itself is exactly σ_f².
 """
@@ -29,24 +29,21 @@ class SquaredExponentialARD:
         n_out, d = hyperparameters.length_scales.shape
         #: σ_f², shape (n_out,).
         self.signal_variance = np.array(hyperparameters.signal_variance)
-        # [W, log σ_f²] with W = -1 / (2 ℓ²): one product with [(z - x)², 1] gives the exponent.
-        self._augmented = np.empty((n_out, d + 1))
-        self._augmented[:, :d] = -0.5 / hyperparameters.length_scales**2
-        self._augmented[:, d] = np.log(self.signal_variance)
+        self._weights = -0.5 / hyperparameters.length_scales**2          # W (n_out, d)
+        self._log_signal = np.log(self.signal_variance)[:, None]          # (n_out, 1)
 
     @property
     def n_out(self) -> int:
-        return self._augmented.shape[0]
+        return self._weights.shape[0]
 
     @property
     def dim(self) -> int:
-        return self._augmented.shape[1] - 1
+        return self._weights.shape[1]
 
     def workspace(self, rows: int) -> np.ndarray:
-        """A buffer for :meth:`cross` with ``rows`` points."""
-        work = np.empty((rows, self.dim + 1))
-        work[:, -1] = 1.0
-        return work
+        """A buffer for :meth:`cross` with ``rows`` points (contiguous: the element-wise steps
+        on it measured 2-4x faster than on a strided view)."""
+        return np.empty((rows, self.dim))
 
     def cross(self, points: np.ndarray, x: np.ndarray, out: Optional[np.ndarray] = None,
               work: Optional[np.ndarray] = None) -> np.ndarray:
@@ -57,17 +54,17 @@ class SquaredExponentialARD:
         """
         if work is None:
             work = self.workspace(len(points))
-        squares = work[:, :-1]
-        np.subtract(points, x, out=squares)
-        np.square(squares, out=squares)
-        out = np.matmul(self._augmented, work.T, out=out)
+        np.subtract(points, x, out=work)
+        np.square(work, out=work)
+        out = np.matmul(self._weights, work.T, out=out)
+        out += self._log_signal
         return np.exp(out, out=out)
 
     def matrix(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Covariance matrices K_j(A, B) of every joint, shape (n_out, len(A), len(B))."""
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
-        weights, log_signal = self._augmented[:, :-1], self._augmented[:, -1]
+        weights, log_signal = self._weights, self._log_signal[:, 0]
         result = np.empty((self.n_out, len(a), len(b)))
         rows = max(1, _BLOCK_ELEMENTS // max(1, len(b) * self.dim))
         for start in range(0, len(a), rows):
