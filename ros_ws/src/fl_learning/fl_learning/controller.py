@@ -214,6 +214,8 @@ class LearningSettings:
     fit_apply_delay: float = 2.0     # from a fit's start to its result taking effect [s]
     max_fits: int = 2                # fits the schedule may start (0: no limit)
     acceleration_scale: float = 10.0  # GP input scale of q̈ [rad/s²]
+    change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
+    change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
 
     def samples(self, seconds: float) -> int:
         """Learner samples in ``seconds`` of sim time."""
@@ -228,7 +230,9 @@ class LearningSettings:
         return LearnerConfig(model=self.gp, sparse=sparse, exact=exact,
                              first_fit_after=self.samples(self.first_fit_at),
                              refit_every=self.samples(self.refit_every),
-                             window=max(2, self.samples(self.fit_window)))
+                             window=max(2, self.samples(self.fit_window)),
+                             change_ratio=self.change_ratio,
+                             change_samples=max(2, self.samples(self.change_fit_after)))
 
 
 def input_scales(model: RobotModel, acceleration_scale: float) -> np.ndarray:

@@ -78,8 +78,11 @@ class ControllerNode(Node):
         if settings.gp != 'none':
             self.fit_executor = fit_process_pool() if worker == 'process' else ThreadPoolExecutor(1)
         lockstep = self.mode == 'lockstep'
-        self.core = build_controller(self.model, settings, self.fit_executor, blocking=lockstep,
-                                     in_order=lockstep, learner=learner)
+        try:
+            self.core = build_controller(self.model, settings, self.fit_executor,
+                                         blocking=lockstep, in_order=lockstep, learner=learner)
+        except ValueError as error:   # a combination the ranges alone do not exclude
+            raise ConfigurationError(f'learning parameters: {error}') from error
         self._set_learning(learning and self.core.learner is not None)
 
         self.rejections = RejectionCounter(self.get_logger().warning)
@@ -135,7 +138,14 @@ class ControllerNode(Node):
             max_fits=declare(self, 'max_fits', d.max_fits, 'hyperparameter fits the schedule may '
                              'start (0: no limit; each costs seconds of CPU)', (0, 10**6)),
             acceleration_scale=declare(self, 'acceleration_scale', d.acceleration_scale,
-                                       'GP input scale of q̈ [rad/s²]', (1e-3, 1e4)))
+                                       'GP input scale of q̈ [rad/s²]', (1e-3, 1e4)),
+            change_ratio=declare(self, 'change_ratio', d.change_ratio, 'a change of the dynamics '
+                                 '(e.g. a payload) is detected when a joint\'s short-term '
+                                 'residual RMS exceeds this times its running RMS; then a fit on '
+                                 'the samples since the change (0: off)', (0.0, 1e3)),
+            change_fit_after=declare(self, 'change_fit_after', d.change_fit_after, 'sim seconds '
+                                     'of learning after a detected change before its fit',
+                                     (1e-3, 1e3)))
 
     # -- input ------------------------------------------------------------------------------
 

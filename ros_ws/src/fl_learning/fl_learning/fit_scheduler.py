@@ -14,7 +14,9 @@ Without an executor the fit runs synchronously when due and is held back until t
 so the in-process composition and the node graph change models at the same sample.
 
 A fit costs seconds of CPU (``bench gp``); on a 2-core machine shared by the whole graph that is
-taken from the loop, so ``max_fits`` bounds how many the schedule may start (0: no limit).
+taken from the loop, so ``max_fits`` bounds how many the schedule may start (0: no limit);
+the fit that follows a detected change of the dynamics (:class:`~fl_learning.gp.LearnerConfig`
+``change_ratio``) is not counted.
 """
 
 import ctypes
@@ -64,8 +66,9 @@ class FitScheduler:
         """
         learner = self.learner
         if (not self.pending and learner.fit_due
-                and (self.max_fits == 0 or self.started < self.max_fits)):
-            self.started += 1
+                and (self.max_fits == 0 or self.started < self.max_fits
+                     or learner.change_fit_due)):
+            self.started += not learner.change_fit_due
             problem = learner.fit_problem()
             self._apply_at = learner.counters.received + self.apply_delay
             if self.executor is None:

@@ -60,6 +60,20 @@ def test_max_fits_bounds_the_fits_started():
     assert scheduler.started == 2 and learner.counters.fits == 2
 
 
+def test_a_detected_change_is_fitted_beyond_max_fits():
+    config = LearnerConfig(sparse=SparseConfig(capacity=20), first_fit_after=20, refit_every=0,
+                           fit_samples=20, window=60, change_time_constant=2.0, change_samples=20)
+    learner = OnlineLearner(2, np.ones(6), config)
+    scheduler = FitScheduler(learner, 0, None, blocking=True, max_fits=1)
+    x, y = samples(1)
+    y[80:] += 10.0        # 10x the targets' scale
+    for i in range(SAMPLES):
+        learner.absorb(x[i], y[i])
+        scheduler.poll()
+    assert learner.counters.changes == 1
+    assert scheduler.started == 1 and learner.counters.fits == 2
+
+
 def test_stopping_the_process_pool_does_not_wait_for_a_running_fit():
     code = ('import time\n'
             'from fl_learning.fit_scheduler import fit_process_pool, stop_fit_process_pool\n'

@@ -210,9 +210,49 @@ def test_learners_fed_the_same_samples_are_bit_identical():
     np.testing.assert_array_equal(learners[0].residual_rms, learners[1].residual_rms)
 
 
+def test_a_change_of_the_dynamics_triggers_a_fit_on_the_samples_since_then():
+    """A step in the target after the scheduled fit (a payload): detected within a few samples,
+    fitted on what came after it only, and then learnt far better than by online updates alone;
+    stationary data never trigger it."""
+    inputs, outputs = samples(3000)
+    step, change_samples = 1500, 500                     # one period of joint 1's motion
+    outputs[step:] += np.array([1.5, -1.0])
+
+    def run(change_ratio):
+        learner = OnlineLearner(N_JOINTS, SCALES, config(refit_every=0, change_ratio=change_ratio,
+                                                         change_samples=change_samples))
+        due, fitted_on, residuals = [], [], []
+        for i, (x, y) in enumerate(zip(inputs, outputs)):
+            residuals.append(learner.absorb(x, y).residual)
+            if learner.fit_due:
+                due.append(i)
+                problem = learner.fit_problem()
+                fitted_on.append(len(problem.inputs))
+                learner.apply_fit(solve_fit(problem))
+        rms = np.sqrt(np.mean(np.square(residuals[-500:])))
+        return learner, due, fitted_on, rms
+
+    learner, due, fitted_on, rms = run(LearnerConfig().change_ratio)
+    assert learner.counters.changes == 1 and learner.counters.fits == 2
+    detected = due[1] + 1 - change_samples
+    assert due[0] == 299 and step <= detected < step + 20
+    assert fitted_on == [300, change_samples + int(LearnerConfig().change_time_constant)]
+    _, due_without, _, rms_without = run(0.0)
+    assert due_without == [299]
+    assert rms < 0.3 * rms_without
+    quiet = OnlineLearner(N_JOINTS, SCALES, config(refit_every=0))
+    inputs, outputs = samples(3000, seed=2)
+    for x, y in zip(inputs, outputs):
+        quiet.absorb(x, y)
+        if quiet.fit_due:
+            quiet.fit_now()
+    assert quiet.counters.changes == 0 and quiet.counters.fits == 1
+
+
 def test_invalid_learner_configuration_is_refused():
     for bad in (dict(model='gpu'), dict(window=0), dict(first_fit_after=-1),
-                dict(catch_up_per_update=0), dict(residual_time_constant=0.5)):
+                dict(catch_up_per_update=0), dict(residual_time_constant=0.5),
+                dict(change_ratio=0.5), dict(change_time_constant=2000.0), dict(change_samples=1)):
         with pytest.raises(ValueError):
             LearnerConfig(**bad)
     with pytest.raises(ValueError, match='input_scales'):

@@ -43,6 +43,12 @@ class LearnerConfig:
     :param catch_up_per_update: most samples the model absorbs per :meth:`~OnlineLearner.absorb`
         call; above 1, a model rebuilt by a fit catches up on the samples that arrived meanwhile.
     :param residual_time_constant: samples of the running residual RMS (exponential average).
+    :param change_ratio: κ; a change of the dynamics (e.g. a payload) is detected when some
+        joint's short-term residual RMS exceeds κ times its running residual RMS; a fit on the
+        samples since then is due ``change_samples`` later, outside the schedule. 0: off.
+    :param change_time_constant: samples of the short-term residual RMS.
+    :param change_samples: samples after a detection before its fit (and after any fit before
+        the detector is armed again).
     """
 
     model: str = 'sparse'
@@ -55,6 +61,9 @@ class LearnerConfig:
     window: int = 10_000
     catch_up_per_update: int = 3
     residual_time_constant: float = 1000.0
+    change_ratio: float = 4.0
+    change_time_constant: float = 50.0
+    change_samples: int = 250
 
     def __post_init__(self) -> None:
         if self.model not in MODEL_KINDS:
@@ -68,6 +77,13 @@ class LearnerConfig:
         if not self.residual_time_constant >= 1.0:
             raise ValueError(f'residual_time_constant must be >= 1, got '
                              f'{self.residual_time_constant}')
+        if not (self.change_ratio == 0.0 or self.change_ratio > 1.0):
+            raise ValueError(f'change_ratio must be 0 (off) or > 1, got {self.change_ratio}')
+        if not 1.0 <= self.change_time_constant < self.residual_time_constant:
+            raise ValueError(f'change_time_constant must be in [1, residual_time_constant), '
+                             f'got {self.change_time_constant}')
+        if self.change_samples < 2:
+            raise ValueError(f'change_samples must be >= 2, got {self.change_samples}')
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -85,7 +101,8 @@ class LearnerCounters:
 
     received: offered to :meth:`~OnlineLearner.absorb`; rejected: refused (invalid, or the exact
     GP full); absorbed: taken in by the model (added + replaced + projected); added / replaced:
-    of those, the ones that grew or changed the active set; fits: fits applied.
+    of those, the ones that grew or changed the active set; fits: fits applied; changes:
+    changes of the dynamics detected.
     """
 
     received: int = 0
@@ -94,6 +111,7 @@ class LearnerCounters:
     added: int = 0
     replaced: int = 0
     fits: int = 0
+    changes: int = 0
 
 
 class OnlineLearner:
@@ -139,9 +157,12 @@ class OnlineLearner:
         self.last_reason = ''
         self._through = 0               # window samples the model has processed
         self._mean_square = np.zeros(self.n_joints)
+        self._recent_mean_square = np.zeros(self.n_joints)
         self._residual_count = 0
         self._fit_pending = False
         self._next_fit_at = config.first_fit_after
+        self._change_at: Optional[int] = None       # window sample a change was detected at
+        self._armed_at: Optional[int] = None        # detector armed from this sample (after a fit)
 
     @property
     def hyperparameters(self) -> Hyperparameters:
@@ -218,8 +239,17 @@ class OnlineLearner:
         counters.added += result.action == ADDED
         counters.replaced += result.action == REPLACED
         self._residual_count += 1
-        weight = 1.0 / min(self._residual_count, self.config.residual_time_constant)
-        self._mean_square += weight * (result.residual**2 - self._mean_square)
+        config = self.config
+        square = result.residual**2
+        weight = 1.0 / min(self._residual_count, config.residual_time_constant)
+        self._mean_square += weight * (square - self._mean_square)
+        self._recent_mean_square += ((square - self._recent_mean_square)
+                                     / min(self._residual_count, config.change_time_constant))
+        if (config.change_ratio and self._change_at is None and self._armed_at is not None
+                and self._through >= self._armed_at
+                and (self._recent_mean_square > config.change_ratio**2 * self._mean_square).any()):
+            self._change_at = self._through
+            counters.changes += 1
         return dataclasses.replace(result,
                                    residual=self.normalization.mean_to_outputs(result.residual))
 
@@ -232,16 +262,31 @@ class OnlineLearner:
 
     @property
     def fit_due(self) -> bool:
-        """The schedule asks for a fit: enough accepted samples and none in progress."""
-        return (not self._fit_pending and self._next_fit_at > 0
-                and self.window.total >= self._next_fit_at)
+        """A fit is due (the schedule's, or a detected change's) and none is in progress."""
+        scheduled = self._next_fit_at > 0 and self.window.total >= self._next_fit_at
+        return not self._fit_pending and (scheduled or self.change_fit_due)
+
+    @property
+    def change_fit_due(self) -> bool:
+        """A detected change has been followed by ``change_samples`` samples: its fit is due."""
+        return (self._change_at is not None
+                and self.window.total >= self._change_at + self.config.change_samples)
 
     def fit_problem(self) -> FitProblem:
-        """Snapshot the window for :func:`solve_fit` and mark a fit as in progress."""
+        """Snapshot the window for :func:`solve_fit` and mark a fit as in progress.
+
+        After a detected change only the samples since the change (from ``change_time_constant``
+        samples before its detection) are used, for the hyperparameters and the rebuilt model:
+        what was learnt before describes other dynamics.
+        """
         if len(self.window) < 2:
             raise ValueError(f'need at least 2 samples to fit, have {len(self.window)}')
         inputs, outputs = self.window.arrays()
         config = self.config
+        if self.change_fit_due:
+            start = max(self.window.oldest, self._change_at - int(config.change_time_constant))
+            inputs, outputs = inputs[start - self.window.oldest:], outputs[start - self.window.oldest:]
+            self._change_at = None
         initial = self._initial_hyperparameters if self._warm_start else None
         self._fit_pending = True
         return FitProblem(inputs, outputs, self.window.total, initial, config.model,
@@ -258,6 +303,8 @@ class OnlineLearner:
         self._through = outcome.through
         self.counters.fits += 1
         self._fit_pending = False
+        self._change_at = None
+        self._armed_at = outcome.through + self.config.change_samples
         self._next_fit_at = outcome.through + self.config.refit_every if self.config.refit_every else 0
 
     def abandon_fit(self) -> None:
