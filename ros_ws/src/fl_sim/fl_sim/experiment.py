@@ -9,12 +9,14 @@ targets checked. ``--readme`` replaces the README's generated results section.
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
+from fl_learning.controller import LearningSettings
 from fl_sim import analysis
 from fl_sim.graph import GraphOptions, run_graph
 from fl_sim.report import readme_section, replace_section, report_markdown
@@ -31,16 +33,27 @@ class Scenario:
 PAYLOAD_MASS = 0.5          # [kg] at the flange, 5 cm along its z axis (2 kg saturates the wrist MPC)
 NOISE_POSITION = 1e-5       # σ [rad]: a 20-bit absolute encoder's quantisation step is 6e-6 rad
 NOISE_VELOCITY = 1e-3       # σ [rad/s]: the noise of a velocity estimated at 1 kHz from it
+EXACT_CAPACITY = 1000       # points of the exact GP (an update costs ~35 ms at 1000)
+
+
+def exact_stride(duration: float) -> int:
+    """The exact GP learns from every n-th sample, n such that its capacity spans the run (the
+    paper's GP keeps all data; at the controller's stride it would be full, and stop learning,
+    after a fifth of a 20 s run), at least the controller's default stride."""
+    settings = LearningSettings()
+    return max(settings.stride, math.ceil(duration * settings.rate / EXACT_CAPACITY))
 
 
 def scenarios(duration: float) -> Dict[str, Scenario]:
     """The five scenarios; the payload is attached at 60 % of the run."""
     attach = round(0.6 * duration, 3)
+    stride = exact_stride(duration)
     return {s.name: s for s in (
         Scenario('nominal', 'FL with the a priori model only (GP off)', 'none'),
         Scenario('gp', 'FL + online sparse GP (the paper\'s method, our GP)', 'sparse'),
-        Scenario('gp-exact', 'FL + the paper\'s exact GP, up to its capacity of 1000 points',
-                 'exact', {'controller': {'capacity': 1000}}),
+        Scenario('gp-exact', f'FL + the paper\'s exact GP, {EXACT_CAPACITY} points: every '
+                 f'{stride}th sample, spread over the run', 'exact',
+                 {'controller': {'capacity': EXACT_CAPACITY, 'learn_stride': stride}}),
         Scenario('payload', f'gp, a {PAYLOAD_MASS:g} kg payload attached at the flange at '
                  f'{attach:g} s', 'sparse',
                  {'plant': {'payload_mass': PAYLOAD_MASS, 'payload_attach_time': attach}}),
