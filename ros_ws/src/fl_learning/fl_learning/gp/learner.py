@@ -243,8 +243,8 @@ class OnlineLearner:
         square = result.residual**2
         weight = 1.0 / min(self._residual_count, config.residual_time_constant)
         self._mean_square += weight * (square - self._mean_square)
-        self._recent_mean_square += ((square - self._recent_mean_square)
-                                     / min(self._residual_count, config.change_time_constant))
+        weight = 1.0 / min(self._residual_count, config.change_time_constant)
+        self._recent_mean_square += weight * (square - self._recent_mean_square)
         if (config.change_ratio and self._change_at is None and self._armed_at is not None
                 and self._through >= self._armed_at
                 and (self._recent_mean_square > config.change_ratio**2 * self._mean_square).any()):
@@ -285,7 +285,8 @@ class OnlineLearner:
         config = self.config
         if self.change_fit_due:
             start = max(self.window.oldest, self._change_at - int(config.change_time_constant))
-            inputs, outputs = inputs[start - self.window.oldest:], outputs[start - self.window.oldest:]
+            skip = start - self.window.oldest
+            inputs, outputs = inputs[skip:], outputs[skip:]
             self._change_at = None
         initial = self._initial_hyperparameters if self._warm_start else None
         self._fit_pending = True
@@ -341,4 +342,5 @@ class OnlineLearner:
         learner.counters.fits = int(metadata['fits'])
         if learner.counters.fits:
             learner._next_fit_at = learner.config.refit_every
+            learner._armed_at = learner.config.change_samples
         return learner
