@@ -9,11 +9,11 @@ and the in-process ceiling of ``scripts/bench graph``.
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Tuple
+from typing import Callable, Tuple
 
 import numpy as np
 
-from fl_learning.controller import LearningSettings, build_controller
+from fl_learning.controller import CompensatedFL, Compensator, LearningSettings, build_controller
 from fl_learning.robot_model import RobotModel
 from fl_mpc.reference import Reference, SinusoidalReference
 from fl_mpc.settings import PlannedAccelerations, PlannerSettings, build_planner
@@ -45,15 +45,22 @@ class Composition:
     reference: Reference = field(default_factory=SinusoidalReference.paper_task)
 
 
-def run_in_process(composition: Composition, steps: int,
-                   nominal: RobotModel | None = None) -> ClosedLoopLog:
+def run_in_process(composition: Composition, steps: int, nominal: RobotModel | None = None,
+                   compensator: Callable[[Plant], Compensator] | None = None) -> ClosedLoopLog:
     """Run ``steps`` plant periods of ``composition``; fits run synchronously, in schedule order.
 
     :param nominal: the a priori model (default: the shipped iiwa 7 URDF, as the plant node).
+    :param compensator: makes the f of eq. (10) from the plant instead of the learner of
+        ``composition.learning`` (e.g. fl_sim.oracle.OracleCompensation).
     """
     nominal = nominal or RobotModel.from_urdf_string(iiwa7_urdf())
     plant = Plant(nominal, composition.plant)
-    controller = build_controller(nominal, composition.learning)
+    if compensator is None:
+        controller = build_controller(nominal, composition.learning)
+    else:
+        settings = composition.learning
+        controller = CompensatedFL(nominal, compensator(plant), None, settings.sample_delay,
+                                   settings.stride)
     planner = build_planner(nominal.limits, composition.planner)
     period_ns = round(composition.plant.period * 1e9)
     accelerations = PlannedAccelerations(planner, composition.reference, composition.planner, period_ns)

@@ -166,6 +166,17 @@ class Plant:
         """τ_f(q̇) of the simulated joints [N m] (zeros when friction is disabled)."""
         return np.zeros(self.nominal.n) if self.friction is None else friction_torque(self.friction, qd)
 
+    def mismatch_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                        friction: np.ndarray | None = None) -> np.ndarray:
+        """What the a priori model misses at (q, q̇, q̈) in the current step [N m]:
+        (M − M̂) q̈ + (η − η̂) + τ_f = RNEA_true(q, q̇, q̈) − RNEA_nominal(q, q̇, q̈) + τ_f(q̇),
+        the f of exact FL (eq. 10), independent of τ. ``friction``: τ_f(q̇) if already known."""
+        true = self.dynamics_model
+        if friction is None:
+            friction = self.friction_torque(qd)
+        return (pin.rnea(true.model, true.data, q, qd, qdd)
+                - pin.rnea(self.nominal.model, self.nominal.data, q, qd, qdd) + friction)
+
     def substeps(self, model: RobotModel) -> int:
         """RK4 sub-steps for the current step: the configured least number, more if the friction's
         damping at q_k, λ_max(M⁻¹ D) = λ_max(D^½ M⁻¹ D^½), needs it (module docstring).
@@ -206,9 +217,7 @@ class Plant:
         if not (np.isfinite(q_next).all() and np.isfinite(qd_next).all()):
             raise FloatingPointError(f'integration diverged at t = {self.t} s (state kept at t_k)')
         friction = self.friction_torque(self.qd)
-        # (M − M̂) q̈ + (η − η̂) = RNEA_true(q, q̇, q̈) − RNEA_nominal(q, q̇, q̈), independent of τ.
-        mismatch = (pin.rnea(model, data, self.q, self.qd, qdd_start)
-                    - pin.rnea(self.nominal.model, self.nominal.data, self.q, self.qd, qdd_start) + friction)
+        mismatch = self.mismatch_torque(self.q, self.qd, qdd_start, friction)
         result = StepResult(k=self.k, t=self.t, tau_applied=tau_applied, saturated=np.abs(tau) > effort,
                             qdd_mean=(qd_next - self.qd) / self.config.period, qdd_start=qdd_start,
                             mismatch_torque=mismatch, friction_torque=friction, position=self.q,
