@@ -228,9 +228,11 @@ def readme_section(results: Dict[str, dict], out: Path, wall: float) -> str:
         *images, README_END])
 
 
-def replace_section(text: str, section: str) -> str:
-    """``text`` with its generated section (between the markers) replaced, or appended."""
-    if README_BEGIN in text and README_END in text:
-        head, rest = text.split(README_BEGIN, 1)
-        return head + section + rest.split(README_END, 1)[1]
+def replace_section(text: str, section: str, begin: str = README_BEGIN,
+                    end: str = README_END) -> str:
+    """``text`` with its generated section (from ``begin`` to ``end``, the markers ``section``
+    starts and ends with) replaced, or appended."""
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        return head + section + rest.split(end, 1)[1]
     return text.rstrip('\n') + '\n\n' + section + '\n'

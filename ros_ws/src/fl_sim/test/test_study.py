@@ -1,0 +1,51 @@
+"""The multi-seed study of learning settings (fl_sim.study) and the experiment's exact-GP stride."""
+
+import math
+
+import pytest
+
+from fl_learning.controller import LearningSettings
+from fl_sim.experiment import EXACT_CAPACITY, exact_stride
+from fl_sim.report import replace_section
+from fl_sim.study import ORACLE, README_BEGIN, README_END, parse_variant, readme_section, study
+
+
+def test_a_variant_is_the_default_settings_with_typed_fields_changed():
+    name, settings = parse_variant(['coarse', 'stride=10', 'fit_apply_delay=1.5', 'gp=exact'])
+    assert name == 'coarse'
+    assert settings == LearningSettings(stride=10, fit_apply_delay=1.5, gp='exact')
+    assert parse_variant(['default']) == ('default', LearningSettings())
+
+
+@pytest.mark.parametrize('words', [[], ['x', 'no_such_field=1'], ['x', 'stride'], ['x', 'stride=a'],
+                                   ['nominal']])
+def test_a_malformed_variant_is_refused(words):
+    with pytest.raises(ValueError):
+        parse_variant(words)
+
+
+def test_nominal_fl_as_a_variant_has_ratio_one_on_every_moving_joint_of_every_seed():
+    table = study({'plain': LearningSettings(gp='none')}, seeds=[0, 1], duration=0.2, last=0.1,
+                  jobs=2)
+    entry = table['variants']['plain']
+    for seed in (0, 1):
+        assert entry['seeds'][seed]['ratios'] == [1.0] * 6    # joint 7 rests: not counted
+        assert math.isnan(entry['seeds'][seed]['compensation_error'])
+    assert table['nominal_rms_mrad'][0] != table['nominal_rms_mrad'][1]   # two different arms
+    assert entry['worst_max'] == 1.0 and entry['seeds_within_10_percent'] == 0
+    section = readme_section(table, 'scripts/fl_study --seeds 0 1')
+    assert '| plain | 1 (j1) | 1 (j1) | 1 | 1 | 0/2 | nan % |' in section
+    assert '| plain | 1 | 1 | 1 | 1 | 1 | 1 |' in section     # median ρ of joints 1-6
+    readme = f'# R\n{README_BEGIN}\nold\n{README_END}\n## After\n'
+    assert replace_section(readme, section, README_BEGIN, README_END) == f'# R\n{section}\n## After\n'
+
+
+def test_the_oracle_variant_compensates_exactly():
+    table = study({ORACLE: LearningSettings(gp='none')}, seeds=[0], duration=0.2, last=0.1, jobs=1)
+    assert table['variants'][ORACLE]['seeds'][0]['compensation_error'] < 1e-9
+
+
+def test_the_exact_gp_spreads_its_capacity_over_the_run_with_at_least_the_controller_stride():
+    assert exact_stride(20.0) == math.ceil(20.0 * 1000 / EXACT_CAPACITY) == 20
+    assert exact_stride(21.0) == 21
+    assert exact_stride(3.0) == LearningSettings().stride
