@@ -16,7 +16,8 @@ so the in-process composition and the node graph change models at the same sampl
 A fit costs seconds of CPU (``bench gp``); on a 2-core machine shared by the whole graph that is
 taken from the loop, so ``max_fits`` bounds how many the schedule may start (0: no limit);
 the fit that follows a detected change of the dynamics (:class:`~fl_learning.gp.LearnerConfig`
-``change_ratio``) is not counted.
+``change_ratio``) is not counted. A fit whose worker fails is reported (``last_error``), not
+counted, and started again at the next poll.
 """
 
 import ctypes
@@ -46,6 +47,7 @@ class FitScheduler:
         self._future: Optional[Future] = None
         self._outcome: Optional[FitOutcome] = None
         self._apply_at = 0
+        self._counted = False        # the fit in progress counts against max_fits
         self.last_error = ''
 
     @property
@@ -68,7 +70,8 @@ class FitScheduler:
         if (not self.pending and learner.fit_due
                 and (self.max_fits == 0 or self.started < self.max_fits
                      or learner.change_fit_due)):
-            self.started += not learner.change_fit_due
+            self._counted = not learner.change_fit_due
+            self.started += self._counted
             problem = learner.fit_problem()
             self._apply_at = learner.counters.received + self.apply_delay
             if self.executor is None:
@@ -86,6 +89,7 @@ class FitScheduler:
                 self._outcome = future.result()
             except Exception as error:  # a failed worker must not stop the controller
                 self.last_error = f'hyperparameter fit failed: {error!r}'
+                self.started -= self._counted   # due again, and tried again
                 learner.abandon_fit()
                 return False
         if self.blocking and learner.counters.received < self._apply_at:

@@ -4,7 +4,7 @@ count whether the fit runs synchronously, in a thread or in a worker process."""
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -58,6 +58,48 @@ def test_max_fits_bounds_the_fits_started():
         learner.absorb(x[i], y[i])
         scheduler.poll()
     assert scheduler.started == 2 and learner.counters.fits == 2
+
+
+class FailingFits(Executor):
+    """Fails the fits it is told to, by number (0: the first), runs the others synchronously."""
+
+    def __init__(self, failing):
+        self.failing, self.submitted = set(failing), 0
+
+    def submit(self, fn, *args):
+        future = Future()
+        if self.submitted in self.failing:
+            future.set_exception(RuntimeError('worker died'))
+        else:
+            future.set_result(fn(*args))
+        self.submitted += 1
+        return future
+
+
+def change_schedule(executor, max_fits=1):
+    """A target step at sample 80 (10x the targets' scale) after a scheduled fit at 20."""
+    config = LearnerConfig(sparse=SparseConfig(capacity=20), first_fit_after=20, refit_every=0,
+                           fit_samples=20, window=60, change_time_constant=2.0, change_samples=20)
+    learner = OnlineLearner(2, np.ones(6), config)
+    scheduler = FitScheduler(learner, 0, executor, blocking=True, max_fits=max_fits)
+    x, y = samples(1)
+    y[80:] += 10.0
+    applied = []
+    for i in range(SAMPLES):
+        learner.absorb(x[i], y[i])
+        if scheduler.poll():
+            applied.append(learner.counters.received)
+    return learner, scheduler, applied
+
+
+@pytest.mark.parametrize('failing', [[0], [1]], ids=['scheduled fit', 'change fit'])
+def test_a_failed_fit_is_reported_and_tried_again_at_the_next_sample(failing):
+    _, _, reference = change_schedule(FailingFits([]))
+    learner, scheduler, applied = change_schedule(FailingFits(failing))
+    assert 'worker died' in scheduler.last_error
+    assert scheduler.started == 1 and learner.counters.fits == 2
+    retried = failing[0]
+    assert applied[retried] == reference[retried] + 1 and len(applied) == len(reference) == 2
 
 
 def test_a_detected_change_is_fitted_beyond_max_fits():

@@ -162,6 +162,7 @@ class OnlineLearner:
         self._fit_pending = False
         self._next_fit_at = config.first_fit_after
         self._change_at: Optional[int] = None       # window sample a change was detected at
+        self._fitting_change: Optional[int] = None  # the change the fit in progress is for
         self._armed_at: Optional[int] = None        # detector armed from this sample (after a fit)
 
     @property
@@ -287,7 +288,7 @@ class OnlineLearner:
             start = max(self.window.oldest, self._change_at - int(config.change_time_constant))
             skip = start - self.window.oldest
             inputs, outputs = inputs[skip:], outputs[skip:]
-            self._change_at = None
+            self._fitting_change, self._change_at = self._change_at, None
         initial = self._initial_hyperparameters if self._warm_start else None
         self._fit_pending = True
         return FitProblem(inputs, outputs, self.window.total, initial, config.model,
@@ -304,13 +305,16 @@ class OnlineLearner:
         self._through = outcome.through
         self.counters.fits += 1
         self._fit_pending = False
-        self._change_at = None
+        self._change_at = self._fitting_change = None
         self._armed_at = outcome.through + self.config.change_samples
         self._next_fit_at = outcome.through + self.config.refit_every if self.config.refit_every else 0
 
     def abandon_fit(self) -> None:
-        """Forget a fit in progress (e.g. its worker failed); the schedule asks again."""
+        """Forget a fit in progress (e.g. its worker failed): the schedule's fit, or a detected
+        change's, is due again."""
         self._fit_pending = False
+        if self._fitting_change is not None:
+            self._change_at, self._fitting_change = self._fitting_change, None
 
     def fit_now(self) -> FitOutcome:
         """Fit and rebuild synchronously (offline use, tests); returns the outcome."""
