@@ -96,7 +96,8 @@ def parse_variant(words: Sequence[str]) -> Tuple[str, LearningSettings]:
 def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration: float,
           last: float, jobs: int) -> dict:
     """Every variant and nominal FL on every seed; per seed and variant the ratios ρ, their
-    worst and the compensation error, and per variant the median and largest worst ρ."""
+    worst and the compensation error, and per variant the median and largest worst ρ. Seeds
+    key the per-seed entries as strings, as JSON has them."""
     nominal = LearningSettings(gp='none')
     tasks = [(name, settings, seed) for seed in seeds
              for name, settings in [('nominal', nominal), *variants.items()]]
@@ -107,14 +108,14 @@ def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration:
     moving = results['nominal', seeds[0]].moving
     table: dict = {'seeds': list(seeds), 'duration_s': duration, 'last_s': last,
                    'moving_joints': [int(j) + 1 for j in np.flatnonzero(moving)],
-                   'nominal_rms_mrad': {seed: results['nominal', seed].rms_mrad.tolist()
+                   'nominal_rms_mrad': {str(seed): results['nominal', seed].rms_mrad.tolist()
                                         for seed in seeds},
                    'variants': {}}
     for name, settings in variants.items():
         per_seed = {}
         for seed in seeds:
             rho = ratios(results[name, seed], results['nominal', seed])
-            per_seed[seed] = {'ratios': rho.tolist(), 'worst': float(rho.max()),
+            per_seed[str(seed)] = {'ratios': rho.tolist(), 'worst': float(rho.max()),
                               'compensation_error': results[name, seed].compensation_error}
         worst = np.array([entry['worst'] for entry in per_seed.values()])
         table['variants'][name] = {'settings': dataclasses.asdict(settings), 'seeds': per_seed,
@@ -138,12 +139,12 @@ def summary(table: dict) -> str:
     return '\n'.join(lines)
 
 
-def readme_section(table: dict, command: str) -> str:
+def readme_section(table: dict) -> str:
     """The README's generated study section: the worst ρ per seed and its spread per variant,
-    the median ρ per joint, and the command that produced them."""
-    seeds, joints = table['seeds'], table['moving_joints']
+    the median ρ per joint, and the command that produced them (``table['command']``)."""
+    seeds, joints = [str(seed) for seed in table['seeds']], table['moving_joints']
     lines = [README_BEGIN, '',
-             f"`{command}`: {len(seeds)} arms (seeds {', '.join(map(str, seeds))}), "
+             f"`{table['command']}`: {len(seeds)} arms (seeds {', '.join(map(str, seeds))}), "
              f"{table['duration_s']:g} s each, in process (the lockstep graph's result bit for "
              f"bit); ρ = RMS error of the last {table['last_s']:g} s / nominal FL's, per moving "
              f"joint.", '',
@@ -177,7 +178,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--out', type=Path, help='write the table as JSON here')
     parser.add_argument('--readme', type=Path, help='README whose generated study section to '
                         'replace with this table')
+    parser.add_argument('--render', type=Path, metavar='TABLE', help='run nothing: write the '
+                        '--readme section again from a table written by --out')
     args = parser.parse_args(argv)
+    if args.render is not None:
+        if args.readme is None:
+            parser.error('--render needs --readme')
+        write_readme(json.loads(args.render.read_text()), args.readme)
+        return 0
     try:
         variants = dict(parse_variant(words) for words in (args.variant or [['default']]))
     except ValueError as error:
@@ -185,19 +193,23 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not (0 < args.last <= args.duration):
         parser.error('need 0 < --last <= --duration')
     table = study(variants, args.seeds, args.duration, args.last, max(1, args.jobs))
+    table['command'] = ' '.join(['scripts/fl_study --seeds', *map(str, args.seeds),
+                                 f'--duration {args.duration:g} --last {args.last:g}',
+                                 *(' '.join(['--variant', *words]) for words in args.variant or [])])
     print(summary(table))
     if args.out is not None:
         args.out.write_text(json.dumps(table, indent=1))
         print(f'fl_study: table written to {args.out}')
     if args.readme is not None:
-        command = ' '.join(['scripts/fl_study --seeds', *map(str, args.seeds),
-                            f'--duration {args.duration:g} --last {args.last:g}',
-                            *(' '.join(['--variant', *words]) for words in args.variant or [])])
-        section = readme_section(table, command)
-        args.readme.write_text(replace_section(args.readme.read_text(), section, README_BEGIN,
-                                               README_END))
-        print(f'fl_study: study section of {args.readme} updated')
+        write_readme(table, args.readme)
     return 0
+
+
+def write_readme(table: dict, readme: Path) -> None:
+    """Replace the generated study section of ``readme`` (append it if there is none)."""
+    readme.write_text(replace_section(readme.read_text(), readme_section(table), README_BEGIN,
+                                      README_END))
+    print(f'fl_study: study section of {readme} updated')
 
 
 if __name__ == '__main__':

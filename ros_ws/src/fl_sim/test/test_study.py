@@ -1,5 +1,6 @@
 """The multi-seed study of learning settings (fl_sim.study) and the experiment's exact-GP stride."""
 
+import json
 import math
 
 import pytest
@@ -29,11 +30,12 @@ def test_nominal_fl_as_a_variant_has_ratio_one_on_every_moving_joint_of_every_se
                   jobs=2)
     entry = table['variants']['plain']
     for seed in (0, 1):
-        assert entry['seeds'][seed]['ratios'] == [1.0] * 6    # joint 7 rests: not counted
-        assert math.isnan(entry['seeds'][seed]['compensation_error'])
-    assert table['nominal_rms_mrad'][0] != table['nominal_rms_mrad'][1]   # two different arms
+        assert entry['seeds'][str(seed)]['ratios'] == [1.0] * 6    # joint 7 rests: not counted
+        assert math.isnan(entry['seeds'][str(seed)]['compensation_error'])
+    assert table['nominal_rms_mrad']['0'] != table['nominal_rms_mrad']['1']   # two different arms
     assert entry['worst_max'] == 1.0 and entry['seeds_within_10_percent'] == 0
-    section = readme_section(table, 'scripts/fl_study --seeds 0 1')
+    table['command'] = 'scripts/fl_study --seeds 0 1'
+    section = readme_section(json.loads(json.dumps(table)))    # as --render reads it
     assert '| plain | 1 (j1) | 1 (j1) | 1 | 1 | 0/2 | nan % |' in section
     assert '| plain | 1 | 1 | 1 | 1 | 1 | 1 |' in section     # median ρ of joints 1-6
     readme = f'# R\n{README_BEGIN}\nold\n{README_END}\n## After\n'
@@ -42,7 +44,7 @@ def test_nominal_fl_as_a_variant_has_ratio_one_on_every_moving_joint_of_every_se
 
 def test_the_oracle_variant_compensates_exactly():
     table = study({ORACLE: LearningSettings(gp='none')}, seeds=[0], duration=0.2, last=0.1, jobs=1)
-    assert table['variants'][ORACLE]['seeds'][0]['compensation_error'] < 1e-9
+    assert table['variants'][ORACLE]['seeds']['0']['compensation_error'] < 1e-9
 
 
 def test_the_exact_gp_spreads_its_capacity_over_the_run_with_at_least_the_controller_stride():
