@@ -200,7 +200,11 @@ class LearningSettings:
     A sparse capacity of 200 and a 2 s fit delay were chosen on the paper's task (20 s in-process runs, last
     5 s, worst moving joint's RMS error against nominal FL): 0.73 with the model default of 100
     points and a 5 s delay, 0.69 with 200 points, 0.25 with a 2 s delay, 0.23 with both; a
-    shorter stride, other acceleration scales and more fits were worse.
+    shorter stride, other acceleration scales and more fits were worse. The velocity features'
+    width was chosen with ``scripts/fl_study`` on arms (seeds) 0-3 and checked on 4-7 (median
+    over the arms of that ratio, 20 s runs): off 0.50 / 0.87 (held out); w = 0.02, 0.05, 0.1,
+    0.2, 0.3 rad/s: 0.40, 0.47, 0.14, 0.39, 0.47; w = 0.1 on the held-out arms 0.11, better than
+    off on each of the eight arms.
     """
 
     gp: str = 'sparse'               # sparse (bounded cost) | exact (the paper's GP) | none
@@ -216,6 +220,7 @@ class LearningSettings:
     acceleration_scale: float = 10.0  # GP input scale of q̈ [rad/s²]
     change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
     change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
+    velocity_feature_width: float = 0.1  # w of the GP inputs tanh(q̇ / w) [rad/s] (0: off)
 
     def samples(self, seconds: float) -> int:
         """Learner samples in ``seconds`` of sim time."""
@@ -232,7 +237,8 @@ class LearningSettings:
                              refit_every=self.samples(self.refit_every),
                              window=max(2, self.samples(self.fit_window)),
                              change_ratio=self.change_ratio,
-                             change_samples=max(2, self.samples(self.change_fit_after)))
+                             change_samples=max(2, self.samples(self.change_fit_after)),
+                             velocity_feature_width=self.velocity_feature_width)
 
 
 def input_scales(model: RobotModel, acceleration_scale: float) -> np.ndarray:

@@ -145,7 +145,11 @@ class ControllerNode(Node):
                                  'the samples since the change (0: off)', (0.0, 1e3)),
             change_fit_after=declare(self, 'change_fit_after', d.change_fit_after, 'sim seconds '
                                      'of learning after a detected change before its fit',
-                                     (1e-3, 1e3)))
+                                     (1e-3, 1e3)),
+            velocity_feature_width=declare(self, 'velocity_feature_width',
+                                           d.velocity_feature_width, 'w [rad/s] of the GP '
+                                           'inputs tanh(q̇_j / w) added to (q, q̇, q̈) for friction '
+                                           '(0: off)', (0.0, 100.0)))
 
     # -- input ------------------------------------------------------------------------------
 

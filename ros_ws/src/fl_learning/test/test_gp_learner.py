@@ -153,9 +153,11 @@ def test_reset_forgets_everything():
     np.testing.assert_array_equal(learner.predict_batch(inputs), np.zeros_like(outputs))
 
 
-@pytest.mark.parametrize('kind', ['sparse', 'exact'])
-def test_save_and_load_give_identical_predictions_and_updates(tmp_path, kind):
-    learner = OnlineLearner(N_JOINTS, SCALES, config(model=kind), output_scales=np.array([2.0, 0.5]))
+@pytest.mark.parametrize('kind, width', [('sparse', 0.0), ('exact', 0.0), ('sparse', 0.1)],
+                         ids=['sparse', 'exact', 'sparse, velocity features'])
+def test_save_and_load_give_identical_predictions_and_updates(tmp_path, kind, width):
+    learner = OnlineLearner(N_JOINTS, SCALES, config(model=kind, velocity_feature_width=width),
+                            output_scales=np.array([2.0, 0.5]))
     inputs, outputs = samples(600)
     feed(learner, inputs[:400], outputs[:400])
     learner.fit_now()
@@ -176,8 +178,8 @@ def test_save_and_load_give_identical_predictions_and_updates(tmp_path, kind):
     assert not loaded.fit_due                       # fitted already, no refit configured
     bare = tmp_path / 'bare.npz'
     save_model(bare, learner.model)
-    np.testing.assert_array_equal(load_model(bare).predict_batch(inputs[:5] / SCALES),
-                                  learner.model.predict_batch(inputs[:5] / SCALES))
+    np.testing.assert_array_equal(load_model(bare).predict_batch(learner.model_inputs(inputs[:5])),
+                                  learner.model.predict_batch(learner.model_inputs(inputs[:5])))
     with pytest.raises(ValueError, match='bare model'):
         OnlineLearner.load(bare)
 
@@ -249,10 +251,29 @@ def test_a_change_of_the_dynamics_triggers_a_fit_on_the_samples_since_then():
     assert quiet.counters.changes == 0 and quiet.counters.fits == 1
 
 
+def test_velocity_features_append_tanh_of_the_velocities_to_the_scaled_inputs():
+    learner = OnlineLearner(N_JOINTS, SCALES, config(velocity_feature_width=0.1))
+    inputs, outputs = samples(400)
+    features = learner.model_inputs(inputs)
+    assert learner.model_dim == learner.model.dim == features.shape[1] == 4 * N_JOINTS
+    np.testing.assert_array_equal(features[:, :6], learner.normalization.inputs(inputs))
+    np.testing.assert_allclose(features[:, 6:], np.tanh(inputs[:, 2:4] / 0.1), rtol=1e-15)
+    np.testing.assert_array_equal(learner.model_inputs(inputs[7]), features[7])
+    feed(learner, inputs[:300], outputs[:300])
+    learner.fit_now()
+    assert learner.hyperparameters.dim == 4 * N_JOINTS
+    # The GP sees the features: its prediction is that of the model at the featured input.
+    np.testing.assert_array_equal(learner.predict(*np.split(inputs[350], 3)),
+                                  learner.normalization.mean_to_outputs(
+                                      learner.model.predict(features[350])))
+    assert OnlineLearner(N_JOINTS, SCALES, config()).model.dim == 3 * N_JOINTS
+
+
 def test_invalid_learner_configuration_is_refused():
     for bad in (dict(model='gpu'), dict(window=0), dict(first_fit_after=-1),
                 dict(catch_up_per_update=0), dict(residual_time_constant=0.5),
-                dict(change_ratio=0.5), dict(change_time_constant=2000.0), dict(change_samples=1)):
+                dict(change_ratio=0.5), dict(change_time_constant=2000.0), dict(change_samples=1),
+                dict(velocity_feature_width=-0.1), dict(velocity_feature_width=float('nan'))):
         with pytest.raises(ValueError):
             LearnerConfig(**bad)
     with pytest.raises(ValueError, match='input_scales'):

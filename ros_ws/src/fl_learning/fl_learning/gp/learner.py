@@ -49,6 +49,10 @@ class LearnerConfig:
     :param change_time_constant: samples of the short-term residual RMS.
     :param change_samples: samples after a detection before its fit (and after any fit before
         the detector is armed again).
+    :param velocity_feature_width: w [rad/s]; > 0 adds n inputs tanh(q̇_j / w) to the GP's
+        (a kernel on X warped by them, still a function of X), so that a squared-exponential
+        kernel can follow the sign-like change of Coulomb and Stribeck friction at q̇_j = 0
+        with a length scale that also suits the rest of the mismatch. 0: off.
     """
 
     model: str = 'sparse'
@@ -64,6 +68,7 @@ class LearnerConfig:
     change_ratio: float = 4.0
     change_time_constant: float = 50.0
     change_samples: int = 250
+    velocity_feature_width: float = 0.0
 
     def __post_init__(self) -> None:
         if self.model not in MODEL_KINDS:
@@ -84,6 +89,9 @@ class LearnerConfig:
                              f'got {self.change_time_constant}')
         if self.change_samples < 2:
             raise ValueError(f'change_samples must be >= 2, got {self.change_samples}')
+        if not self.velocity_feature_width >= 0.0:
+            raise ValueError(f'velocity_feature_width must be >= 0 rad/s (0: off), got '
+                             f'{self.velocity_feature_width}')
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -136,13 +144,14 @@ class OnlineLearner:
         self.n_joints = n_joints
         self.dim = 3 * n_joints
         self.config = config
+        self.model_dim = self.dim + (n_joints if config.velocity_feature_width else 0)
         self.normalization = Normalization.create(self.dim, n_joints, input_scales, output_scales)
         self._warm_start = hyperparameters is not None
         if hyperparameters is None:
-            hyperparameters = Hyperparameters.default(n_joints, self.dim)
-        if (hyperparameters.n_out, hyperparameters.dim) != (n_joints, self.dim):
+            hyperparameters = Hyperparameters.default(n_joints, self.model_dim)
+        if (hyperparameters.n_out, hyperparameters.dim) != (n_joints, self.model_dim):
             raise ValueError(f'hyperparameters are for {hyperparameters.n_out} outputs on R^'
-                             f'{hyperparameters.dim}, need {n_joints} on R^{self.dim}')
+                             f'{hyperparameters.dim}, need {n_joints} on R^{self.model_dim}')
         self._initial_hyperparameters = hyperparameters
         self._query = np.empty(self.dim)
         self.reset()
@@ -152,7 +161,7 @@ class OnlineLearner:
         config = self.config
         self.model = new_model(config.model, self._initial_hyperparameters, config.sparse,
                                config.exact)
-        self.window = SampleWindow(config.window, self.dim, self.n_joints)
+        self.window = SampleWindow(config.window, self.model_dim, self.n_joints)
         self.counters = LearnerCounters()
         self.last_reason = ''
         self._through = 0               # window samples the model has processed
@@ -181,14 +190,12 @@ class OnlineLearner:
         query[:n] = q
         query[n:2 * n] = qd
         query[2 * n:] = qdd
-        return self.normalization.mean_to_outputs(
-            self.model.predict(self.normalization.inputs(query)))
+        return self.normalization.mean_to_outputs(self.model.predict(self.model_inputs(query)))
 
     def predict_input(self, x: np.ndarray, return_variance: bool = False
                       ) -> Union[np.ndarray, Tuple[np.ndarray, np.ndarray]]:
         """Mean (n,) [N m] and, on request, variance of f (n,) [N² m²] at x = (q, q̇, q̈) (3n,)."""
-        result = self.model.predict(self.normalization.inputs(np.asarray(x, dtype=float)),
-                                    return_variance)
+        result = self.model.predict(self.model_inputs(np.asarray(x, dtype=float)), return_variance)
         if not return_variance:
             return self.normalization.mean_to_outputs(result)
         return (self.normalization.mean_to_outputs(result[0]),
@@ -197,7 +204,17 @@ class OnlineLearner:
     def predict_batch(self, inputs: np.ndarray) -> np.ndarray:
         """Means (N, n) [N m] at N inputs (N, 3n)."""
         return self.normalization.mean_to_outputs(
-            self.model.predict_batch(self.normalization.inputs(np.asarray(inputs, dtype=float))))
+            self.model.predict_batch(self.model_inputs(np.asarray(inputs, dtype=float))))
+
+    def model_inputs(self, x: np.ndarray) -> np.ndarray:
+        """The GP's input for X = (q, q̇, q̈) (3n,) or a batch (N, 3n): X / s_x, followed by
+        tanh(q̇ / w) if ``velocity_feature_width`` w is set."""
+        scaled = self.normalization.inputs(x)
+        width = self.config.velocity_feature_width
+        if not width:
+            return scaled
+        n = self.n_joints
+        return np.concatenate([scaled, np.tanh(x[..., n:2 * n] * (1.0 / width))], axis=-1)
 
     @property
     def residual_rms(self) -> np.ndarray:
@@ -217,7 +234,7 @@ class OnlineLearner:
         problem = sample_problem(x, y, self.dim, self.n_joints)
         if problem:
             return self._rejected(problem)
-        self.window.push(self.normalization.inputs(np.asarray(x, dtype=float)),
+        self.window.push(self.model_inputs(np.asarray(x, dtype=float)),
                          self.normalization.outputs(np.asarray(y, dtype=float)))
         return self._catch_up()
 
@@ -298,9 +315,9 @@ class OnlineLearner:
         """Swap in the rebuilt model (O(1)); the samples that arrived after the snapshot are
         absorbed by the next :meth:`absorb` calls, ``catch_up_per_update`` at a time."""
         model = outcome.model
-        if (model.n_out, model.dim) != (self.n_joints, self.dim):
+        if (model.n_out, model.dim) != (self.n_joints, self.model_dim):
             raise ValueError(f'fitted model is for {model.n_out} outputs on R^{model.dim}, '
-                             f'need {self.n_joints} on R^{self.dim}')
+                             f'need {self.n_joints} on R^{self.model_dim}')
         self.model = model
         self._through = outcome.through
         self.counters.fits += 1
