@@ -93,7 +93,9 @@ def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
     got = messages(runs['separate'].bag, '/fl/samples', '/fl/learner_status', '/fl/torque_command')
     assert all(s.usable for s in got['/fl/samples']), {s.unusable_reason for s in got['/fl/samples']}
     sizes = [s.active_set_size for s in got['/fl/learner_status']]
-    assert sizes[0] == 0 and 50 <= sizes[-1] <= got['/fl/learner_status'][-1].active_set_capacity
+    # It grows from empty; a fitted model on the velocity features explains these 2 s with a few
+    # tens of points (without them it took about three times as many).
+    assert sizes[0] == 0 and 10 <= sizes[-1] <= got['/fl/learner_status'][-1].active_set_capacity
     assert got['/fl/learner_status'][-1].hyperparameter_fits == 1
     compensation = np.array([c.compensation for c in got['/fl/torque_command']])
     assert np.abs(compensation[:2]).max() == 0.0 and np.abs(compensation[-1]).max() > 0.1

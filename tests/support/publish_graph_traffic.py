@@ -42,7 +42,11 @@ def main() -> int:
     rclpy.init()
     node = rclpy.create_node('graph_traffic')
     messages = TrafficMessages({**RATE_TOPICS, **LATCHED_TOPICS})
-    publishers = {topic: node.create_publisher(message_type(type_name), topic, 100)
+    # A 1 s history (the loop's is 0.1 s): a reliable KEEP_LAST writer overwrites what a reader
+    # has not acknowledged, so a subscriber descheduled for longer than the history on a loaded
+    # 2-core machine loses messages (seen: 30 and 150 in a row, counted as drops by the recorder).
+    # What is under test is the recorder keeping up and writing every message, not that depth.
+    publishers = {topic: node.create_publisher(message_type(type_name), topic, 1000)
                   for topic, type_name in RATE_TOPICS.items() if topic in args.topics}
     latched = {topic: node.create_publisher(
         message_type(type_name), topic,
