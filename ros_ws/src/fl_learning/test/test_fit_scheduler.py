@@ -76,7 +76,7 @@ class FailingFits(Executor):
         return future
 
 
-def change_schedule(executor, max_fits=1):
+def change_schedule(executor, max_fits):
     """A target step at sample 80 (10x the targets' scale) after a scheduled fit at 20."""
     config = LearnerConfig(sparse=SparseConfig(capacity=20), first_fit_after=20, refit_every=0,
                            fit_samples=20, window=60, change_time_constant=2.0, change_samples=20)
@@ -94,8 +94,8 @@ def change_schedule(executor, max_fits=1):
 
 @pytest.mark.parametrize('failing', [[0], [1]], ids=['scheduled fit', 'change fit'])
 def test_a_failed_fit_is_reported_and_tried_again_at_the_next_sample(failing):
-    _, _, reference = change_schedule(FailingFits([]))
-    learner, scheduler, applied = change_schedule(FailingFits(failing))
+    _, _, reference = change_schedule(FailingFits([]), max_fits=1)
+    learner, scheduler, applied = change_schedule(FailingFits(failing), max_fits=1)
     assert 'worker died' in scheduler.last_error
     assert scheduler.started == 1 and learner.counters.fits == 2
     retried = failing[0]
@@ -103,15 +103,7 @@ def test_a_failed_fit_is_reported_and_tried_again_at_the_next_sample(failing):
 
 
 def test_a_detected_change_is_fitted_beyond_max_fits():
-    config = LearnerConfig(sparse=SparseConfig(capacity=20), first_fit_after=20, refit_every=0,
-                           fit_samples=20, window=60, change_time_constant=2.0, change_samples=20)
-    learner = OnlineLearner(2, np.ones(6), config)
-    scheduler = FitScheduler(learner, 0, None, blocking=True, max_fits=1)
-    x, y = samples(1)
-    y[80:] += 10.0        # 10x the targets' scale
-    for i in range(SAMPLES):
-        learner.absorb(x[i], y[i])
-        scheduler.poll()
+    learner, scheduler, _ = change_schedule(None, max_fits=1)
     assert learner.counters.changes == 1
     assert scheduler.started == 1 and learner.counters.fits == 2
 

@@ -371,10 +371,10 @@ def _window_series(run: Run, **columns: Callable[[slice], np.ndarray]) -> Dict[s
 
 def moving_joints(run: Run) -> np.ndarray:
     """(n,) bool: joints whose reference amplitude (max − min) / 2 exceeds MOVING_AMPLITUDE."""
-    return _amplitude(run.q_reference) > MOVING_AMPLITUDE
+    return amplitude(run.q_reference) > MOVING_AMPLITUDE
 
 
-def _amplitude(q: np.ndarray) -> np.ndarray:
+def amplitude(q: np.ndarray) -> np.ndarray:
     """(max − min) / 2 of each column [rad]."""
     return (np.nanmax(q, axis=0) - np.nanmin(q, axis=0)) / 2
 
@@ -390,7 +390,7 @@ def _tracking(run: Run, last: np.ndarray) -> dict:
                                       'norm_mrad', 1e3)}
 
     return {'joints': list(run.joint_names), 'moving': moving,
-            'reference_amplitude_rad': _amplitude(run.q_reference),
+            'reference_amplitude_rad': amplitude(run.q_reference),
             'true': _whole_and_last(measures(run.q_reference - run.q_true), last),
             'measured': _whole_and_last(measures(run.q_reference - run.q_measured), last)}
 

@@ -30,7 +30,7 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from fl_learning.controller import LearningSettings
-from fl_sim.analysis import MOVING_AMPLITUDE
+from fl_sim.analysis import MOVING_AMPLITUDE, amplitude
 from fl_sim.composition import Composition, on_task, run_in_process
 from fl_sim.oracle import OracleCompensation
 from fl_sim.plant import PlantConfig
@@ -62,12 +62,11 @@ def run(learning: LearningSettings, seed: int, duration: float, last: float,
     reference = np.array([composition.reference.sample(t)[0] for t in log.t])
     window = log.t >= log.t[-1] + composition.plant.period - last - composition.plant.period / 2
     error = (reference - log.q)[window]
-    amplitude = (reference.max(axis=0) - reference.min(axis=0)) / 2
     mismatch = log.mismatch_torque[window]
     compensation = float('nan') if learning.gp == 'none' and not oracle else float(
         np.sqrt(((log.compensation[window] - mismatch) ** 2).sum() / (mismatch ** 2).sum()))
-    return RunResult(1e3 * np.sqrt((error ** 2).mean(axis=0)), amplitude > MOVING_AMPLITUDE,
-                     compensation)
+    return RunResult(1e3 * np.sqrt((error ** 2).mean(axis=0)),
+                     amplitude(reference) > MOVING_AMPLITUDE, compensation)
 
 
 def ratios(result: RunResult, nominal: RunResult) -> np.ndarray:
