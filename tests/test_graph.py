@@ -35,10 +35,11 @@ PERIOD_NS = 1_000_000
 FITS = {'first_fit_at': 0.5, 'fit_apply_delay': 0.5, 'fit_window': 0.5, 'max_fits': 1}
 
 
-def lockstep(tmp: Path, name: str, layout: str, seconds: float = SECONDS, **extra) -> GraphOptions:
+def lockstep(tmp: Path, name: str, layout: str, seconds: float = SECONDS, nodes: dict = None,
+             **extra) -> GraphOptions:
     return GraphOptions(duration=seconds, layout=layout, seed=3, record=tmp / f'{name}.mcap',
-                        run_dir=tmp / name, parameters={'controller': dict(FITS)}, progress=False,
-                        **extra)
+                        run_dir=tmp / name, parameters={'controller': dict(FITS), **(nodes or {})},
+                        progress=False, **extra)
 
 
 def raw(bag: Path, topic: str) -> list:
@@ -115,6 +116,29 @@ def test_the_graph_equals_the_in_process_composition(runs, in_process):
     np.testing.assert_allclose(q, in_process.q_measured, rtol=0, atol=1e-12)
     np.testing.assert_allclose(qd, in_process.qd_measured, rtol=0, atol=1e-12)
     np.testing.assert_allclose(tau, in_process.tau, rtol=0, atol=1e-12)
+
+
+def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, tmp_path):
+    """dataset sample_window 4: one sample per step over [t_{k-3}, t_{k+1}], the first three
+    unusable, and the same loop as in process to the last bit."""
+    window, steps = 4, 1000
+    result = run_graph(lockstep(tmp_path, 'window', 'grouped', seconds=steps / 1000,
+                                nodes={'dataset': {'sample_window': window}}))
+    assert result.exit_code == 0, result.message
+    composition = Composition(learning=LearningSettings(**FITS, sample_window=window))
+    expected = run_in_process(dataclasses.replace(
+        composition, plant=dataclasses.replace(composition.plant, seed=3)), steps)
+    got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command')
+    samples = got['/fl/samples']
+    assert [stamp(s) for s in samples] == [(k - window + 1) * PERIOD_NS for k in range(steps)]
+    assert [s.next_stamp.sec * 10**9 + s.next_stamp.nanosec for s in samples] == \
+        [(k + 1) * PERIOD_NS for k in range(steps)]
+    assert [s.usable for s in samples] == [False] * (window - 1) + [True] * (steps - window + 1)
+    assert expected.samples_absorbed[-1] > 200
+    q = np.array([m.position for m in got['/joint_states']])[:steps]
+    tau = np.array([m.effort for m in got['/fl/torque_command']])[:steps]
+    np.testing.assert_allclose(q, expected.q_measured, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tau, expected.tau, rtol=0, atol=1e-12)
 
 
 def valid_state(msg) -> bool:

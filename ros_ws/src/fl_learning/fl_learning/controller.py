@@ -194,7 +194,8 @@ class CompensatedFL:
 
 @dataclass(frozen=True)
 class LearningSettings:
-    """How the controller learns; the controller node's parameters have these defaults.
+    """How the controller learns; the controller node's parameters have these defaults (and the
+    dataset node's ``sample_window``).
 
     Times are in seconds of sim time and converted to sample counts with ``rate`` / ``stride``.
     A sparse capacity of 200 and a 2 s fit delay were chosen on the paper's task (20 s in-process runs, last
@@ -221,6 +222,7 @@ class LearningSettings:
     change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
     change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
     velocity_feature_width: float = 0.1  # w of the GP inputs tanh(q̇ / w) [rad/s] (0: off)
+    sample_window: int = 1           # transitions averaged into one sample (the dataset node's)
 
     def samples(self, seconds: float) -> int:
         """Learner samples in ``seconds`` of sim time."""

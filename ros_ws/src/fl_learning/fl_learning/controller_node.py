@@ -178,7 +178,8 @@ class ControllerNode(Node):
         except InvalidInput as error:
             self.samples_rejected += 1
             return self.rejections.reject(topics.SAMPLES, error.kind, str(error))
-        self.core.queue(sample.stamp // self.period_ns, sample.x, sample.y, sample.usable)
+        # A sample is indexed by the last step of its window: complete once x_{k+1} is measured.
+        self.core.queue(sample.next_stamp // self.period_ns - 1, sample.x, sample.y, sample.usable)
         self._answer_ready()
         # Absorb now what the next command may use, while the plant integrates (off the path).
         if self.last_answered >= 0 and self.core.absorb_through(

@@ -2,12 +2,14 @@
 
 Pairs x_k, x_{k+1} (``/joint_states``) with the TorqueCommand the drive applied over the step
 (``/fl_sim/applied_command`` names it by stamp; ``/fl/torque_command`` carries its q̈_d and f),
-reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian) and publishes
-X = (q_k, q̇_k, q̈_g,k), Y = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k on ``/fl/samples``.
+reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian), forms
+Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at step k:
+the mean over the last ``sample_window`` transitions (fl_learning.sample_window; 1: the paper's
+sample, at the step's midpoint state), stamped with its window [t_{k−N+1}, t_{k+1}].
 
-Every transition is published, usable or not (a saturated step, a hold command), so that the
-controller in lockstep can wait for sample k without guessing. Drops are counted by reason and
-reported on ``/fl/dataset_status``.
+One sample is published per transition, usable or not (a saturated step, a hold command), so that
+the controller in lockstep can wait for sample k without guessing. Drops are counted by reason
+and reported on ``/fl/dataset_status``.
 """
 
 import sys
@@ -19,14 +21,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from fl_learning import qos, topics
-from fl_learning.conversions import time_msg, to_field
-from fl_learning.feedback_linearization import learning_target
-from fl_learning.gramian import gramian_acceleration
+from fl_learning.controller import LearningSettings
+from fl_learning.conversions import time_msg
 from fl_learning.node_runtime import run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_model import RobotModel
 from fl_learning.robot_description import nominal_model
+from fl_learning.sample_window import Sample, SampleWindow, transition_values
 from fl_learning.transitions import Command, Transition, TransitionPairer
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
@@ -40,6 +42,8 @@ class DatasetNode(Node):
                        (10.0, 10000.0))
         horizon = declare(self, 'pairing_horizon', 0.5, 'sim seconds a part waits for the rest '
                           'of its transition before it is dropped', (0.001, 60.0))
+        window = declare(self, 'sample_window', LearningSettings().sample_window, 'transitions '
+                         'averaged into one sample (1: two consecutive states, the paper)', (1, 100))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'DatasetStatus period [sim s]', (0.001, 10.0)))
         self.model: RobotModel = nominal_model(self)
@@ -48,6 +52,7 @@ class DatasetNode(Node):
         self.period_ns = round(1e9 / rate)
         self.period = self.period_ns * 1e-9
         self.pairer = TransitionPairer(self.period_ns, round(horizon * 1e9))
+        self.window = SampleWindow(window, round(horizon * rate) + window)
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.status = DatasetStatus()
 
@@ -58,7 +63,8 @@ class DatasetNode(Node):
                                  raw=True)
         self.create_subscription(AppliedCommand, topics.APPLIED_COMMAND, self._on_applied, qos.LOOP,
                                  raw=True)
-        self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms')
+        self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms, '
+                               f'{window} transition(s) per sample')
 
     def _on_state(self, data: bytes) -> None:
         try:
@@ -90,28 +96,36 @@ class DatasetNode(Node):
 
     def _publish(self, transitions: list) -> None:
         for transition in transitions:
-            self.sample_pub.publish(self._sample(transition))
+            self.status.transitions += 1
+            for sample in self.window.add(transition.start.stamp // self.period_ns,
+                                          self._values(transition), transition.reason):
+                self.sample_pub.publish(self._sample(sample))
 
-    def _sample(self, transition: Transition):
-        """The serialized LearningSample of a transition (a usable one on the fast path)."""
-        start, end, command = transition.start, transition.end, transition.command
-        self.status.transitions += 1
-        self.status.samples_published += 1
+    def _values(self, transition: Transition):
+        """The transition's sample values, None if it is unusable."""
         if not transition.usable:
-            self.status.samples_unusable += 1
-            return LearningSample(header=Header(stamp=time_msg(start.stamp)),
-                                  next_stamp=time_msg(end.stamp), name=self.names,
-                                  q=to_field(start.q), qd=to_field(start.qd), usable=False,
-                                  unusable_reason=transition.reason)
+            return None
+        start, end, command = transition.start, transition.end, transition.command
         began = time.perf_counter()
-        qdd_gramian = gramian_acceleration(start.q, start.qd, end.q, end.qd, self.period)
-        target = learning_target(self.model, start.q, command.qdd_desired, qdd_gramian,
-                                 command.compensation)
+        values = transition_values(self.model, start.q, start.qd, end.q, end.qd,
+                                   command.qdd_desired, command.compensation, self.period)
         self.status.estimate_time_us = (time.perf_counter() - began) * 1e6
-        return self.wire.encode_sample(header__stamp=start.stamp, next_stamp=end.stamp, q=start.q,
-                                       qd=start.qd, qdd_desired=command.qdd_desired,
-                                       qdd_gramian=qdd_gramian, compensation=command.compensation,
-                                       target=target)
+        return values
+
+    def _sample(self, sample: Sample):
+        """The LearningSample of the window ending at ``sample.index`` (serialized when usable)."""
+        stamp = (sample.index - sample.steps + 1) * self.period_ns
+        next_stamp = (sample.index + 1) * self.period_ns
+        self.status.samples_published += 1
+        if not sample.usable:
+            self.status.samples_unusable += 1
+            return LearningSample(header=Header(stamp=time_msg(stamp)), next_stamp=time_msg(next_stamp),
+                                  name=self.names, usable=False, unusable_reason=sample.reason)
+        values = sample.values
+        return self.wire.encode_sample(header__stamp=stamp, next_stamp=next_stamp, q=values.q,
+                                       qd=values.qd, qdd_desired=values.qdd_desired,
+                                       qdd_gramian=values.qdd_gramian,
+                                       compensation=values.compensation, target=values.target)
 
     def _publish_status(self, stamp: int) -> None:
         self.status.header = Header(stamp=time_msg(stamp))

@@ -33,7 +33,8 @@ class TorqueReading:
 
 @dataclass(frozen=True)
 class SampleReading:
-    stamp: int            # t_k [ns]
+    stamp: int            # start of the sample's window [ns]
+    next_stamp: int       # its end, t_{k+1} for the sample ending at step k [ns]
     usable: bool
     x: Optional[np.ndarray]   # (q, q̇, q̈_g), (3n,); None when unusable
     y: Optional[np.ndarray]   # Y (n,) [N m]; None when unusable
@@ -151,15 +152,21 @@ class Wire:
     def read_sample(self, data: bytes) -> SampleReading:
         values, msg = self.sample.read(data)
         if msg is not None:
-            if not msg.usable:
-                return SampleReading(stamp_ns(msg.header.stamp), False, None, None)
-            same_names('LearningSample.name', msg.name, self.names)
-            values = {'header.stamp': stamp_ns(msg.header.stamp), 'q': msg.q, 'qd': msg.qd,
-                      'qdd_gramian': msg.qdd_gramian, 'target': msg.target}
+            values = {'header.stamp': stamp_ns(msg.header.stamp), 'next_stamp': stamp_ns(msg.next_stamp),
+                      'usable': msg.usable}
+            if msg.usable:
+                same_names('LearningSample.name', msg.name, self.names)
+                values.update(q=msg.q, qd=msg.qd, qdd_gramian=msg.qdd_gramian, target=msg.target)
+        stamp, next_stamp = values['header.stamp'], values['next_stamp']
+        if next_stamp <= stamp:
+            raise InvalidInput('duration', f'next_stamp must be after the stamp, got {next_stamp} <= '
+                               f'{stamp} ns')
+        if not values.get('usable', True):
+            return SampleReading(stamp, next_stamp, False, None, None)
         x = np.concatenate([finite_vector('LearningSample.q', values['q'], self.n),
                             finite_vector('LearningSample.qd', values['qd'], self.n),
                             finite_vector('LearningSample.qdd_gramian', values['qdd_gramian'], self.n)])
-        return SampleReading(values['header.stamp'], True, x,
+        return SampleReading(stamp, next_stamp, True, x,
                              finite_vector('LearningSample.target', values['target'], self.n))
 
     def read_applied(self, data: bytes) -> Applied:

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from fl_msgs.msg import LearningSample
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -111,3 +112,27 @@ def test_read_state_of_an_encoded_state_round_trips():
     assert reading.stamp == 7_000_000
     np.testing.assert_array_equal(reading.q, q)
     np.testing.assert_array_equal(reading.qd, qd)
+
+
+def sample_bytes(wire: Wire, stamp: int, next_stamp: int, usable: bool = True) -> bytes:
+    if usable:
+        values = np.linspace(-1, 1, 7)
+        return wire.encode_sample(header__stamp=stamp, next_stamp=next_stamp, q=values, qd=values,
+                                  qdd_desired=values, qdd_gramian=values, compensation=values,
+                                  target=values)
+    msg = LearningSample(name=JOINTS, usable=False, unusable_reason='hold command')
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    msg.next_stamp.sec, msg.next_stamp.nanosec = divmod(next_stamp, 1_000_000_000)
+    return serialize_message(msg)
+
+
+@pytest.mark.parametrize('usable', [True, False])
+def test_read_sample_gives_its_window_and_refuses_one_that_ends_before_it_starts(usable):
+    wire = Wire(JOINTS)
+    reading = wire.read_sample(sample_bytes(wire, 3_000_000, 7_000_000, usable))
+    assert (reading.stamp, reading.next_stamp, reading.usable) == (3_000_000, 7_000_000, usable)
+    assert (reading.x is None) == (not usable)
+    for next_stamp in (3_000_000, 2_000_000):
+        with pytest.raises(InvalidInput) as error:
+            wire.read_sample(sample_bytes(wire, 3_000_000, next_stamp, usable))
+        assert error.value.kind == 'duration'

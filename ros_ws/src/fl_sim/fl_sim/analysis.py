@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -96,7 +97,9 @@ class Run:
     payload_attached: np.ndarray  # (K,) bool, False where no ground truth
     qdd_desired: np.ndarray       # (K, n) q̈_d of the torque command [rad/s²]
     compensation: np.ndarray      # (K, n) GP compensation f of the torque command [N m]
-    qdd_gramian: np.ndarray       # (K, n) q̈_g of the usable learning samples [rad/s²]
+    qdd_gramian: np.ndarray       # (K, n) q̈_g of the usable learning samples, at the last step of
+                                  # their window [rad/s²]
+    sample_window: int            # transitions per learning sample (the dataset's sample_window)
     unusable_samples: Mapping[str, int]  # reason -> count of samples marked unusable
     tip_frame: str
     tip_reference: np.ndarray     # (K, 3) FK(q_d) of the nominal model [m]
@@ -133,9 +136,14 @@ def _stamp_ns(message: object) -> int:
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
-def _steps(rows: Sequence[TimedMessage], origin: int, period: int) -> np.ndarray:
+def _next_stamp_ns(message: object) -> int:
+    return message.next_stamp.sec * 1_000_000_000 + message.next_stamp.nanosec
+
+
+def _steps(rows: Sequence[TimedMessage], origin: int, period: int,
+           stamp: Callable[[object], int] = _stamp_ns) -> np.ndarray:
     """k = round((stamp − t_0) / T) of every message (t_0, T [ns])."""
-    stamps = np.array([_stamp_ns(message) for _, _, message in rows], dtype=np.int64)
+    stamps = np.array([stamp(message) for _, _, message in rows], dtype=np.int64)
     return np.rint((stamps - origin) / period).astype(np.int64)
 
 
@@ -277,6 +285,11 @@ def load_run(path: PathLike) -> Run:
                                  if not message.usable], return_counts=True)
     gramian = grid.joint_field(SAMPLES, [row for row, ok in zip(samples, usable) if ok],
                                'qdd_gramian')
+    sample_ends = _steps(samples, origin, period, _next_stamp_ns) - 1
+    windows = np.unique(sample_ends - steps[SAMPLES] + 1)
+    if windows.size > 1 or (windows.size and windows[0] < 1):
+        raise BagError(f'{SAMPLES} has samples over windows of {windows.min()} to {windows.max()} '
+                       'steps; expected one window length >= 1')
     reference = joints(REFERENCE, 'position')
     model = _nominal_model(topics[ROBOT_DESCRIPTION])
     statistics = info.recorder_statistics()
@@ -289,7 +302,8 @@ def load_run(path: PathLike) -> Run:
         mismatch_torque=truth['mismatch_torque'], payload_attached=attached == 1,
         qdd_desired=joints(TORQUE_COMMAND, 'qdd_desired'),
         compensation=joints(TORQUE_COMMAND, 'compensation'),
-        qdd_gramian=grid.place(gramian, steps[SAMPLES][usable]),
+        qdd_gramian=grid.place(gramian, sample_ends[usable]),
+        sample_window=int(windows[0]) if windows.size else 1,
         unusable_samples=dict(zip(reasons.tolist(), counts.tolist())),
         tip_frame=model.tip_frame, tip_reference=_tip_positions(model, reference),
         tip_true=_tip_positions(model, truth['position']),
@@ -407,13 +421,24 @@ def _cartesian(run: Run, last: np.ndarray) -> dict:
     return {'frame': run.tip_frame, **_whole_and_last(measure, last)}
 
 
+def _window_mean(values: np.ndarray, steps: int) -> np.ndarray:
+    """Row k: the mean of rows k − steps + 1 … k (a sample's window ending at k); NaN before."""
+    if steps == 1:
+        return values
+    means = np.full(values.shape, np.nan)
+    means[steps - 1:] = sliding_window_view(values, steps, axis=0).mean(axis=-1)
+    return means
+
+
 def _gramian(run: Run) -> dict:
-    """Gramian acceleration estimate of the usable samples against the truth [rad/s²]:
-    q̈_g − q̈_mean (exact up to encoder noise) and q̈_g − q̈(t_k)."""
+    """Gramian acceleration estimate of the usable samples against the truth over each sample's
+    window [rad/s²]: q̈_g − mean q̈ (exact up to encoder noise) and q̈_g − mean of q̈(t_i)."""
     return {'usable_samples': int(np.isfinite(run.qdd_gramian).all(axis=1).sum()),
             'unusable_samples': dict(run.unusable_samples),
-            'vs_mean': _stats(run.qdd_gramian - run.qdd_mean, 'rad_s2'),
-            'vs_start': _stats(run.qdd_gramian - run.qdd_start, 'rad_s2')}
+            'sample_window': run.sample_window,
+            'vs_mean': _stats(run.qdd_gramian - _window_mean(run.qdd_mean, run.sample_window), 'rad_s2'),
+            'vs_start': _stats(run.qdd_gramian - _window_mean(run.qdd_start, run.sample_window),
+                               'rad_s2')}
 
 
 def _fl(run: Run, last: np.ndarray) -> dict:
@@ -731,9 +756,9 @@ def _plot_gramian(run: Run, metrics: dict, events: Mapping[str, float]) -> Tuple
     """|q̈_g − q̈_mean| and |q̈_g − q̈(t_k)| per joint over the usable samples, log scale (at least
     LOG_FLOOR so that exact estimates stay visible)."""
     figure, axes = _figure(2)
-    for ax, truth, name in ((axes[0, 0], run.qdd_mean, 'step mean q̈ (its definition)'),
-                            (axes[1, 0], run.qdd_start, 'q̈(t_k) at the step start')):
-        error = np.maximum(np.abs(run.qdd_gramian - truth), LOG_FLOOR)
+    for ax, truth, name in ((axes[0, 0], run.qdd_mean, 'mean q̈ over the sample window (its definition)'),
+                            (axes[1, 0], run.qdd_start, 'q̈(t_i) at the steps\' start, window mean')):
+        error = np.maximum(np.abs(run.qdd_gramian - _window_mean(truth, run.sample_window)), LOG_FLOOR)
         for j, joint in enumerate(run.joint_names):
             ax.plot(run.t, error[:, j], linewidth=0.6, label=joint)
         _decorate(ax, f'Gramian estimate against the true {name}; drawn at least '

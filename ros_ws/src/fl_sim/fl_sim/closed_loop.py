@@ -10,8 +10,10 @@ loop's states to the last bit. Per step k:
 2. q̈_d,k = qdd_source(k, t_k, q_k, q̇_k)  (the MPC's command valid at t_k, or a stand-in);
 3. the controller absorbs the samples step k may use and computes τ_k = M̂ q̈_d + η̂ + f_k;
 4. plant step (torque saturated at the effort limits);
-5. measure x_{k+1}; the dataset's sample k: q̈_g,k = gramian_acceleration(x_k, x_{k+1}),
-   Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k, unusable if the torque saturated; queued for learning.
+5. measure x_{k+1}; the dataset's transition k: q̈_g,k = gramian_acceleration(x_k, x_{k+1}),
+   Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k, unusable if the torque saturated; the sample ending at k
+   (the mean over the last ``sample_window`` transitions, fl_learning.sample_window) is queued
+   for learning.
 
 All controller-side quantities use measured states only; the log also keeps the plant's ground
 truth for evaluation.
@@ -23,8 +25,7 @@ from typing import Callable
 import numpy as np
 
 from fl_learning.controller import CompensatedFL
-from fl_learning.feedback_linearization import learning_target
-from fl_learning.gramian import gramian_acceleration
+from fl_learning.sample_window import SampleWindow, transition_values
 from fl_learning.validation import finite_vector
 from fl_mpc.reference import Reference
 from fl_sim.plant import Plant
@@ -77,13 +78,14 @@ class ClosedLoopLog:
 
 
 def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSource,
-                    steps: int) -> ClosedLoopLog:
+                    steps: int, sample_window: int = 1) -> ClosedLoopLog:
     """Run ``steps`` control periods from the plant's current state and log them.
 
     :param controller: the FL law and its learner (``CompensatedFL(model, None)`` for nominal FL);
         its model is the a priori M̂, η̂ (the plant's ground-truth mismatch is relative to
         ``plant.nominal``: pass the same model for comparable figures).
-    :raises ValueError: on steps < 1, or a q̈_d of the wrong shape.
+    :param sample_window: transitions per learning sample (the dataset node's ``sample_window``).
+    :raises ValueError: on steps < 1, sample_window < 1, or a q̈_d of the wrong shape.
     """
     if steps < 1:
         raise ValueError(f'steps must be >= 1, got {steps}')
@@ -97,6 +99,7 @@ def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSour
     saturated = np.empty((steps, n), dtype=bool)
     payload = np.empty(steps, dtype=bool)
     absorbed = np.zeros(steps, dtype=int)
+    window = SampleWindow(sample_window, sample_window)
     q, qd = plant.measure()
     for row in range(steps):
         k = plant.k
@@ -106,15 +109,19 @@ def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSour
         step = controller.command(q, qd, qdd_desired)
         truth = plant.step(step.torque.tau)
         q_next, qd_next = plant.measure()
-        qdd_gramian = gramian_acceleration(q, qd, q_next, qd_next, period)
-        target = learning_target(nominal, q, qdd_desired, qdd_gramian, step.compensation)
-        controller.queue(k, np.concatenate([q, qd, qdd_gramian]), target,
-                         usable=not truth.saturated.any())
+        values = transition_values(nominal, q, qd, q_next, qd_next, qdd_desired, step.compensation,
+                                   period)
+        usable = not truth.saturated.any()
+        for sample in window.add(k, values if usable else None):
+            if sample.usable:
+                controller.queue(sample.index, sample.values.x, sample.values.target, True)
+            else:
+                controller.queue(sample.index, None, None, False)
         t[row], saturated[row], payload[row] = truth.t, truth.saturated, truth.payload_attached
         for name, value in (('q', truth.position), ('qd', truth.velocity), ('q_measured', q),
                             ('qd_measured', qd), ('qdd_desired', qdd_desired), ('tau', step.torque.tau),
                             ('tau_nominal', step.torque.tau_nominal), ('compensation', step.compensation),
-                            ('qdd_gramian', qdd_gramian), ('target', target),
+                            ('qdd_gramian', values.qdd_gramian), ('target', values.target),
                             ('tau_applied', truth.tau_applied), ('qdd_mean', truth.qdd_mean),
                             ('qdd_start', truth.qdd_start), ('mismatch_torque', truth.mismatch_torque),
                             ('friction_torque', truth.friction_torque)):

@@ -55,13 +55,13 @@ def run_in_process(composition: Composition, steps: int, nominal: RobotModel | N
     """
     nominal = nominal or RobotModel.from_urdf_string(iiwa7_urdf())
     plant = Plant(nominal, composition.plant)
+    settings = composition.learning
     if compensator is None:
-        controller = build_controller(nominal, composition.learning)
+        controller = build_controller(nominal, settings)
     else:
-        settings = composition.learning
         controller = CompensatedFL(nominal, compensator(plant), None, settings.sample_delay,
                                    settings.stride)
     planner = build_planner(nominal.limits, composition.planner)
     period_ns = round(composition.plant.period * 1e9)
     accelerations = PlannedAccelerations(planner, composition.reference, composition.planner, period_ns)
-    return run_closed_loop(plant, controller, accelerations, steps)
+    return run_closed_loop(plant, controller, accelerations, steps, settings.sample_window)

@@ -32,6 +32,7 @@ import numpy as np
 from fl_learning.controller import LearningSettings
 from fl_sim.analysis import MOVING_AMPLITUDE, amplitude
 from fl_sim.composition import Composition, on_task, run_in_process
+from fl_sim.encoder import EncoderNoise
 from fl_sim.oracle import OracleCompensation
 from fl_sim.plant import PlantConfig
 from fl_sim.report import replace_section
@@ -51,12 +52,13 @@ class RunResult:
 
 
 def run(learning: LearningSettings, seed: int, duration: float, last: float,
-        oracle: bool = False) -> RunResult:
+        oracle: bool = False, encoder_noise: Optional[EncoderNoise] = None) -> RunResult:
     """One in-process run of ``duration`` s on the arm of ``seed``; errors over the ``last`` s.
-    ``oracle``: compensate with the true mismatch instead of learning."""
+    ``oracle``: compensate with the true mismatch instead of learning; ``encoder_noise``: of the
+    measured states (default none)."""
     composition = Composition(learning=learning)
     composition = dataclasses.replace(composition, plant=on_task(
-        PlantConfig(seed=seed), composition.reference))
+        PlantConfig(seed=seed, encoder_noise=encoder_noise), composition.reference))
     steps = round(duration / composition.plant.period)
     log = run_in_process(composition, steps, compensator=OracleCompensation if oracle else None)
     reference = np.array([composition.reference.sample(t)[0] for t in log.t])
@@ -93,19 +95,21 @@ def parse_variant(words: Sequence[str]) -> Tuple[str, LearningSettings]:
 
 
 def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration: float,
-          last: float, jobs: int) -> dict:
-    """Every variant and nominal FL on every seed; per seed and variant the ratios ρ, their
-    worst and the compensation error, and per variant the median and largest worst ρ. Seeds
-    key the per-seed entries as strings, as JSON has them."""
+          last: float, jobs: int, encoder_noise: Optional[EncoderNoise] = None) -> dict:
+    """Every variant and nominal FL on every seed, all with ``encoder_noise``; per seed and
+    variant the ratios ρ, their worst and the compensation error, and per variant the median and
+    largest worst ρ. Seeds key the per-seed entries as strings, as JSON has them."""
     nominal = LearningSettings(gp='none')
     tasks = [(name, settings, seed) for seed in seeds
              for name, settings in [('nominal', nominal), *variants.items()]]
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('spawn')) as pool:
-        futures = [pool.submit(run, settings, seed, duration, last, name == ORACLE)
+        futures = [pool.submit(run, settings, seed, duration, last, name == ORACLE, encoder_noise)
                    for name, settings, seed in tasks]
         results = {(name, seed): future.result() for (name, _, seed), future in zip(tasks, futures)}
     moving = results['nominal', seeds[0]].moving
     table: dict = {'seeds': list(seeds), 'duration_s': duration, 'last_s': last,
+                   'encoder_noise': None if encoder_noise is None else [encoder_noise.position_std,
+                                                                        encoder_noise.velocity_std],
                    'moving_joints': [int(j) + 1 for j in np.flatnonzero(moving)],
                    'nominal_rms_mrad': {str(seed): results['nominal', seed].rms_mrad.tolist()
                                         for seed in seeds},
@@ -145,8 +149,8 @@ def readme_section(table: dict) -> str:
     lines = [README_BEGIN, '',
              f"`{table['command']}`: {len(seeds)} arms (seeds {', '.join(map(str, seeds))}), "
              f"{table['duration_s']:g} s each, in process (the lockstep graph's result bit for "
-             f"bit); ρ = RMS error of the last {table['last_s']:g} s / nominal FL's, per moving "
-             f"joint.", '',
+             f"bit){_noise_words(table)}; ρ = RMS error of the last {table['last_s']:g} s / "
+             f"nominal FL's (on the same measurements), per moving joint.", '',
              '| variant | ' + ' | '.join(f'worst ρ, seed {seed}' for seed in seeds)
              + ' | median | max | seeds ≤ 10 % | f error, median |',
              '|---|' + '---|' * (len(seeds) + 4)]
@@ -173,6 +177,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--last', type=float, default=5.0, help='the final window [s]')
     parser.add_argument('--variant', nargs='+', action='append', metavar='NAME [FIELD=VALUE]',
                         help='LearningSettings to compare (repeatable; default: the defaults)')
+    parser.add_argument('--encoder-noise', type=float, nargs=2, metavar=('SIGMA_Q', 'SIGMA_QD'),
+                        help='white noise on the measured q [rad] and q̇ [rad/s] (default: none)')
     parser.add_argument('--jobs', type=int, default=2, help='runs in parallel')
     parser.add_argument('--out', type=Path, help='write the table as JSON here')
     parser.add_argument('--readme', type=Path, help='README whose generated study section to '
@@ -191,9 +197,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(str(error))
     if not (0 < args.last <= args.duration):
         parser.error('need 0 < --last <= --duration')
-    table = study(variants, args.seeds, args.duration, args.last, max(1, args.jobs))
+    noise = None if args.encoder_noise is None else EncoderNoise(*args.encoder_noise)
+    table = study(variants, args.seeds, args.duration, args.last, max(1, args.jobs), noise)
     table['command'] = ' '.join(['scripts/fl_study --seeds', *map(str, args.seeds),
                                  f'--duration {args.duration:g} --last {args.last:g}',
+                                 *([] if noise is None else [
+                                     f'--encoder-noise {noise.position_std:g} {noise.velocity_std:g}']),
                                  *(' '.join(['--variant', *words]) for words in args.variant or [])])
     print(summary(table))
     if args.out is not None:
@@ -202,6 +211,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.readme is not None:
         write_readme(table, args.readme)
     return 0
+
+
+def _noise_words(table: dict) -> str:
+    noise = table.get('encoder_noise')
+    return '' if noise is None else f', encoder noise σ_q = {noise[0]:g} rad, σ_q̇ = {noise[1]:g} rad/s'
 
 
 def write_readme(table: dict, readme: Path) -> None:

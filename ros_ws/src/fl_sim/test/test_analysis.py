@@ -81,8 +81,10 @@ def messages(k: int, steps: int, attach: int):
         arrays = lists(q=s['true'], qd=np.zeros(7), qdd_desired=s['qdd_desired'],
                        qdd_gramian=s['qdd_mean'] + GRAMIAN_BIAS, compensation=s['compensation'],
                        target=s['mismatch']) if usable else {}
-        yield '/fl/samples', stamped(LearningSample(
+        sample = stamped(LearningSample(
             name=JOINTS, usable=usable, unusable_reason='' if usable else UNUSABLE, **arrays), k)
+        sample.next_stamp = stamped(LearningSample(), k + 1).header.stamp
+        yield '/fl/samples', sample
     if k < steps and k % 5 == 0:
         plan = k // 5
         if k == 0:

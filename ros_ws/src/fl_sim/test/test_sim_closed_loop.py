@@ -122,6 +122,22 @@ def test_samples_reach_the_compensator_after_the_configured_delay(iiwa, iiwa_tas
     assert not np.array_equal(log.q_measured, log.q)  # the controller side only saw noisy readings
 
 
+def test_a_sample_window_feeds_the_mean_of_its_transitions(iiwa, iiwa_task):
+    """sample_window 3: sample k is the mean over transitions k-2..k, the first two are unusable."""
+    recorder = Recorder()
+    plant = Plant(iiwa, start(iiwa_task, encoder_noise=EncoderNoise(1e-6, 1e-4)))
+    log = run_closed_loop(plant, CompensatedFL(iiwa, recorder, sample_delay=1, stride=1), iiwa_task, 30,
+                          sample_window=3)
+    assert len(recorder.absorbed) == 30 - 1 - 2
+    for k, (x, y) in enumerate(recorder.absorbed, start=2):
+        steps = slice(k - 2, k + 1)
+        np.testing.assert_allclose(x[:7], log.q_measured[steps].mean(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(x[14:], log.qdd_gramian[steps].mean(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(x[14:], (log.qd_measured[k + 1] - log.qd_measured[k - 2]) / 3e-3,
+                                   rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(y, log.target[steps].mean(axis=0), rtol=1e-12)
+
+
 def test_closed_loop_is_deterministic_and_resumes_from_the_plant_state(iiwa, iiwa_task):
     config = start(iiwa_task, encoder_noise=EncoderNoise(1e-5, 1e-3), seed=7)
     whole = run_closed_loop(Plant(iiwa, config), CompensatedFL(iiwa, None), iiwa_task, 60)

@@ -6,6 +6,7 @@ import math
 import pytest
 
 from fl_learning.controller import LearningSettings
+from fl_sim.encoder import EncoderNoise
 from fl_sim.experiment import EXACT_CAPACITY, exact_stride
 from fl_sim.report import replace_section
 from fl_sim.study import ORACLE, README_BEGIN, README_END, parse_variant, readme_section, study
@@ -51,3 +52,13 @@ def test_the_exact_gp_spreads_its_capacity_over_the_run_with_at_least_the_contro
     assert exact_stride(20.0) == math.ceil(20.0 * 1000 / EXACT_CAPACITY) == 20
     assert exact_stride(21.0) == 21
     assert exact_stride(3.0) == LearningSettings().stride
+
+
+def test_encoder_noise_reaches_the_runs_and_the_section_names_it():
+    noise = EncoderNoise(1e-5, 1e-3)
+    noisy, clean = (study({ORACLE: LearningSettings(gp='none')}, seeds=[0], duration=0.2, last=0.1,
+                          jobs=1, encoder_noise=encoder_noise) for encoder_noise in (noise, None))
+    assert noisy['encoder_noise'] == [1e-5, 1e-3] and clean['encoder_noise'] is None
+    assert noisy['nominal_rms_mrad']['0'] != clean['nominal_rms_mrad']['0']
+    noisy['command'] = 'scripts/fl_study --seeds 0 --encoder-noise 1e-05 0.001'
+    assert 'encoder noise σ_q = 1e-05 rad, σ_q̇ = 0.001 rad/s;' in readme_section(noisy)

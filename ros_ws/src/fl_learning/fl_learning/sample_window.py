@@ -1,0 +1,165 @@
+r"""Learning samples over a window of N consecutive transitions (eq. 12 on the window's mean).
+
+One transition x_i → x_{i+1} under the command (q̈_d,i, f_i) gives the paper's sample (eq. 12)::
+
+    q̈_g,i = (q̇_{i+1} − q̇_i) / T                       (fl_learning.gramian, the step's mean q̈)
+    Y_i   = M̂(q_i)(q̈_d,i − q̈_g,i) + f_i                 [N m]
+
+With the true mean acceleration q̈_i, Y_i = f*_i + M̂(q_i)(q̈_i − q̈_g,i), where f*_i is the mismatch
+torque over the step: exact without noise.
+
+Encoder noise. Measured q̇_i = q̇_i^true + ε_i (σ [rad/s], independent per step) puts
+(ε_{i+1} − ε_i)/T into q̈_g,i (√2 σ/T: 1.4 rad/s² for σ = 1e-3 rad/s at 1 kHz, as large as the
+acceleration error learning must remove) and −M̂ times the same noise into Y_i. One transition
+cannot average it out; a window of N transitions does.
+
+Window of N transitions ending at step e (steps i = s … e, s = e − N + 1, all usable)::
+
+    q̄, q̄̇ = (1/N) Σ_i (q_i, q̇_i)                               (mean of the steps' start states)
+    q̈_g  = (1/N) Σ_i q̈_g,i = (q̇_{e+1} − q̇_s) / (N T)          (the Gramian estimate over the window)
+    Y    = (1/N) Σ_i Y_i,    q̈_d and f likewise                  X = (q̄, q̄̇, q̈_g)
+
+* Noise-free, Y is the window's mean mismatch: f* at its mean state and acceleration up to
+  second-order terms in N T (the curvature of f* along the motion).
+* The noise of q̈_g and of Y shrinks N-fold (the velocity differences telescope:
+  √2 σ / (N T)), with M̂ constant over the window to first order.
+* Why start states. The controller queries f at x_k for the torque it holds over [t_k, t_{k+1}],
+  so a sample pairs a step's mismatch with the step's start state (the paper's X, N = 1). The
+  mean of the window's start states keeps that convention: it lies half a step before the
+  window's centre, as x_k lies half a step before its step's. (The time mean of the state, at
+  the centre, made the worst joint's error 2.3x larger on four arms: the compensation then lags
+  half a step where f* turns fast, e.g. friction at a velocity reversal.)
+* X's velocity noise (1/N) Σ ε_i shares −σ²/N with q̇_{e+1} − q̇_s: a correlation of −1/√(2N)
+  with q̈_g's noise (−0.71 for one transition), and a spurious gain of Y on X's velocity noise
+  of M̂/(N T), N-fold smaller than the paper's M̂/T.
+
+Every step e gets one sample (a sliding window), so a controller learning from every k-th
+sample sees the same indices for any N. Sample e is complete when x_{e+1} is measured, as the
+single-transition sample e is: the controller's sample delay keeps its meaning. A window with an
+unusable transition, or reaching before the first transition seen, is unusable.
+"""
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from fl_learning.feedback_linearization import learning_target
+from fl_learning.gramian import gramian_acceleration
+from fl_learning.robot_model import RobotModel
+
+BEFORE_FIRST = 'window reaches before the first transition'
+
+
+@dataclass(frozen=True)
+class SampleValues:
+    """The numbers of a sample (one transition, or a window's mean): arrays (n,).
+
+    q [rad] and qd [rad/s]: the (mean) start state; qdd_desired, qdd_gramian [rad/s²];
+    compensation and target Y [N m].
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd_desired: np.ndarray
+    qdd_gramian: np.ndarray
+    compensation: np.ndarray
+    target: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """The GP input X = (q̄, q̄̇, q̈_g), (3n,)."""
+        return np.concatenate([self.q, self.qd, self.qdd_gramian])
+
+    @classmethod
+    def mean(cls, values: Sequence['SampleValues']) -> 'SampleValues':
+        """Field-wise mean of ``values`` (the one element itself for a single one)."""
+        if len(values) == 1:
+            return values[0]
+        return cls(*(np.mean([getattr(v, name) for v in values], axis=0) for name in _FIELDS))
+
+
+_FIELDS = ('q', 'qd', 'qdd_desired', 'qdd_gramian', 'compensation', 'target')
+
+
+def transition_values(model: RobotModel, q_k: np.ndarray, qd_k: np.ndarray, q_next: np.ndarray,
+                      qd_next: np.ndarray, qdd_desired: np.ndarray, compensation: np.ndarray,
+                      period: float) -> SampleValues:
+    """One transition's sample: its start state x_k, q̈_g,k (eqs. 19–21) and Y_k (eq. 12).
+
+    :param period: T [s] of the transition.
+    :raises ValueError: on non-finite or mis-shaped arrays, or a non-positive period.
+    """
+    qdd_gramian = gramian_acceleration(q_k, qd_k, q_next, qd_next, period)
+    target = learning_target(model, q_k, qdd_desired, qdd_gramian, compensation)
+    return SampleValues(np.asarray(q_k, float), np.asarray(qd_k, float), np.asarray(qdd_desired, float),
+                        qdd_gramian, np.asarray(compensation, float), target)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The sample of the window ending at step ``index``; ``values`` None when unusable."""
+
+    index: int
+    steps: int
+    values: Optional[SampleValues]
+    reason: str = ''
+
+    @property
+    def usable(self) -> bool:
+        return self.values is not None
+
+
+class SampleWindow:
+    """Sliding windows of ``steps`` transitions: one sample per transition index, once complete.
+
+    Transitions may arrive in any order (realtime pairing); each index is taken once. Indices
+    more than ``horizon`` behind the newest are forgotten.
+    """
+
+    def __init__(self, steps: int, horizon: int) -> None:
+        if not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise ValueError(f'steps must be an integer >= 1, got {steps!r}')
+        if horizon < steps:
+            raise ValueError(f'horizon must be >= steps ({steps}), got {horizon}')
+        self.steps = int(steps)
+        self.horizon = int(horizon)
+        self._known: Dict[int, Tuple[Optional[SampleValues], str]] = {}
+        self._first: Optional[int] = None
+        self._newest = -1
+
+    def __len__(self) -> int:
+        """Transitions held."""
+        return len(self._known)
+
+    def add(self, index: int, values: Optional[SampleValues], reason: str = '') -> List[Sample]:
+        """Transition ``index`` (``values`` None: unusable for ``reason``); the windows it completes.
+
+        :raises ValueError: if ``index`` was already added.
+        """
+        if index in self._known:
+            raise ValueError(f'transition {index} was already added')
+        if self._first is None:
+            self._first = index
+        if index < self._first:
+            return []
+        self._known[index] = (values, reason)
+        self._newest = max(self._newest, index)
+        completed = [sample for end in range(index, index + self.steps)
+                     if (sample := self._window(end)) is not None]
+        for stale in [i for i in self._known if i < self._newest - self.horizon]:
+            del self._known[stale]
+        return completed
+
+    def _window(self, end: int) -> Optional[Sample]:
+        """The sample ending at ``end`` if all its transitions are known, else None."""
+        members = range(max(end - self.steps + 1, self._first), end + 1)
+        if any(i not in self._known for i in members):
+            return None
+        if len(members) < self.steps:
+            return Sample(end, self.steps, None, BEFORE_FIRST)
+        parts = [self._known[i] for i in members]
+        unusable = next((reason for values, reason in parts if values is None), None)
+        if unusable is not None:
+            return Sample(end, self.steps, None, unusable)
+        return Sample(end, self.steps, SampleValues.mean([values for values, _ in parts]))
