@@ -33,6 +33,7 @@ class Scenario:
 PAYLOAD_MASS = 0.5          # [kg] at the flange, 5 cm along its z axis (2 kg saturates the wrist MPC)
 NOISE_POSITION = 1e-5       # σ [rad]: a 20-bit absolute encoder's quantisation step is 6e-6 rad
 NOISE_VELOCITY = 1e-3       # σ [rad/s]: the noise of a velocity estimated at 1 kHz from it
+NOISE_SAMPLE_WINDOW = 16    # transitions per learning sample under that noise (scripts/fl_study)
 EXACT_CAPACITY = 1000       # points of the exact GP (an update costs ~35 ms at 1000)
 
 
@@ -58,9 +59,10 @@ def scenarios(duration: float) -> Dict[str, Scenario]:
                  f'{attach:g} s', 'sparse',
                  {'plant': {'payload_mass': PAYLOAD_MASS, 'payload_attach_time': attach}}),
         Scenario('noise', f'gp with encoder noise σ_q = {NOISE_POSITION:g} rad, '
-                 f'σ_q̇ = {NOISE_VELOCITY:g} rad/s', 'sparse',
-                 {'plant': {'encoder_noise_position': NOISE_POSITION,
-                            'encoder_noise_velocity': NOISE_VELOCITY}}),
+                 f'σ_q̇ = {NOISE_VELOCITY:g} rad/s, samples over {NOISE_SAMPLE_WINDOW} transitions',
+                 'sparse', {'plant': {'encoder_noise_position': NOISE_POSITION,
+                                      'encoder_noise_velocity': NOISE_VELOCITY},
+                            'dataset': {'sample_window': NOISE_SAMPLE_WINDOW}}),
     )}
 
 

@@ -9,7 +9,8 @@ from fl_learning.controller import LearningSettings
 from fl_sim.encoder import EncoderNoise
 from fl_sim.experiment import EXACT_CAPACITY, exact_stride
 from fl_sim.report import replace_section
-from fl_sim.study import ORACLE, README_BEGIN, README_END, parse_variant, readme_section, study
+from fl_sim.study import (ORACLE, README_BEGIN, README_END, parse_variant, readme_section,
+                          section_markers, study)
 
 
 def test_a_variant_is_the_default_settings_with_typed_fields_changed():
@@ -61,4 +62,8 @@ def test_encoder_noise_reaches_the_runs_and_the_section_names_it():
     assert noisy['encoder_noise'] == [1e-5, 1e-3] and clean['encoder_noise'] is None
     assert noisy['nominal_rms_mrad']['0'] != clean['nominal_rms_mrad']['0']
     noisy['command'] = 'scripts/fl_study --seeds 0 --encoder-noise 1e-05 0.001'
-    assert 'encoder noise σ_q = 1e-05 rad, σ_q̇ = 0.001 rad/s;' in readme_section(noisy)
+    section = readme_section(noisy)
+    assert 'encoder noise σ_q = 1e-05 rad, σ_q̇ = 0.001 rad/s;' in section
+    assert section.startswith('<!-- study-noise:begin') and section.endswith('<!-- study-noise:end -->')
+    readme = f'{README_BEGIN}\nclean\n{README_END}\n'
+    assert replace_section(readme, section, *section_markers(noisy)) == f'{readme}\n{section}\n'
