@@ -4,8 +4,8 @@ Pairs x_k, x_{k+1} (``/joint_states``) with the TorqueCommand the drive applied 
 (``/fl_sim/applied_command`` names it by stamp; ``/fl/torque_command`` carries its q̈_d and f),
 reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian), forms
 Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at step k:
-the mean over the last ``sample_window`` transitions (fl_learning.sample_window; 1: the paper's
-sample, at the step's midpoint state), stamped with its window [t_{k−N+1}, t_{k+1}].
+the mean over the last ``sample_window`` N transitions (fl_learning.sample_window; N = 1: the
+paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1}].
 
 One sample is published per transition, usable or not (a saturated step, a hold command), so that
 the controller in lockstep can wait for sample k without guessing. Drops are counted by reason
