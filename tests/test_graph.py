@@ -203,8 +203,13 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
 
 
 def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path):
-    result = run_graph(GraphOptions(duration=2.0, mode='realtime', record=tmp_path / 'rt.mcap',
-                                    run_dir=tmp_path / 'rt', progress=False))
+    # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
+    # share of the 2 cores small, so that some steps are on time even under load. (Two full-suite
+    # runs with the GP had no usable paired sample; alone, or beside two busy loops, it had
+    # hundreds. Each test now also gets a domain no test before it used.)
+    result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none',
+                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
+                                    progress=False))
     assert result.exit_code == 0, result.message
     assert result.wall_time >= 2.0
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',
@@ -218,6 +223,8 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     paired = [(s, commands.get(a.command_stamp.sec * 10**9 + a.command_stamp.nanosec))
               for s, a in paired]
     checked = [(s, c) for s, c in paired if c is not None]
+    print(f'{len(checked)} of {len(got["/fl/samples"])} samples checked; unusable: '
+          f'{sorted({s.unusable_reason for s in got["/fl/samples"] if not s.usable})}')
     assert checked   # how many depends on the load: on 2 busy cores most steps are late and saturate
     for sample, command in checked:
         assert list(sample.qdd_desired) == list(command.qdd_desired)
