@@ -97,8 +97,13 @@ class DatasetNode(Node):
     def _publish(self, transitions: list) -> None:
         for transition in transitions:
             self.status.transitions += 1
-            for sample in self.window.add(transition.start.stamp // self.period_ns,
-                                          self._values(transition), transition.reason):
+            try:
+                samples = self.window.add(transition.start.stamp // self.period_ns,
+                                          self._values(transition), transition.reason)
+            except ValueError as error:   # the same states and command sent twice
+                self._reject(topics.JOINT_STATES, InvalidInput('duplicate', str(error)))
+                continue
+            for sample in samples:
                 self.sample_pub.publish(self._sample(sample))
 
     def _values(self, transition: Transition):

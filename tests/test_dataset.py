@@ -1,0 +1,83 @@
+"""The dataset node alone, fed by this test: one sample per transition, the mean over its window;
+a transition sent twice is refused and counted, and the node goes on."""
+
+import numpy as np
+import pytest
+import yaml
+from fl_msgs.msg import AppliedCommand, DatasetStatus, LearningSample, TorqueCommand
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from fl_learning import qos, topics
+from fl_learning.conversions import time_msg
+from fl_sim.description import iiwa7_urdf
+from support import spin_until
+from support.malformed import JOINTS
+
+pytestmark = pytest.mark.ros
+
+PERIOD_NS = 1_000_000
+WINDOW = 3
+
+
+def stamp_of(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(processes, ros_node,
+                                                                             tmp_path):
+    parameters = tmp_path / 'dataset.yaml'
+    parameters.write_text(yaml.safe_dump({'dataset': {'ros__parameters': {
+        'robot_description': iiwa7_urdf(), 'sample_window': WINDOW, 'status_period': 0.001}}}))
+    process = processes('fl_learning', 'dataset', ['--ros-args', '--params-file', str(parameters)])
+    publishers = {topic: ros_node.create_publisher(kind, topic, qos.LOOP) for topic, kind in (
+        (topics.JOINT_STATES, JointState), (topics.TORQUE_COMMAND, TorqueCommand),
+        (topics.APPLIED_COMMAND, AppliedCommand))}
+    samples, status = [], []
+    ros_node.create_subscription(LearningSample, topics.SAMPLES, samples.append, qos.LOOP)
+    ros_node.create_subscription(DatasetStatus, topics.DATASET_STATUS, status.append, qos.STATUS)
+    assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values())
+                      and ros_node.count_publishers(topics.SAMPLES) > 0, 30.0), process.log()
+
+    rng = np.random.default_rng(0)
+    steps = 6
+    q, qd = rng.uniform(-0.5, 0.5, (2, steps + 2, 7))
+    qdd_desired, compensation = rng.uniform(-1, 1, (2, steps, 7))
+
+    def state(k):
+        publishers[topics.JOINT_STATES].publish(JointState(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, position=q[k].tolist(),
+            velocity=qd[k].tolist(), effort=[0.0] * 7))
+
+    def command_and_report(k):
+        publishers[topics.TORQUE_COMMAND].publish(TorqueCommand(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, effort=[0.0] * 7,
+            effort_nominal=[0.0] * 7, compensation=compensation[k].tolist(),
+            qdd_desired=qdd_desired[k].tolist()))
+        publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), command_stamp=time_msg(k * PERIOD_NS)))
+
+    for k in range(steps):
+        state(k)
+        command_and_report(k)
+    state(steps)
+    assert spin_until(ros_node, lambda: len(samples) == steps, 10.0), process.log()
+    state(2)
+    state(3)
+    publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
+        header=Header(stamp=time_msg(2 * PERIOD_NS)), command_stamp=time_msg(2 * PERIOD_NS)))
+    state(steps + 1)   # its status report carries the count
+    assert spin_until(ros_node, lambda: status and status[-1].inputs_rejected == 1, 10.0), \
+        process.log()
+
+    assert process.alive(), process.log()
+    assert len(samples) == steps                      # nothing published for the duplicate
+    assert [stamp_of(s) for s in samples] == [(k - WINDOW + 1) * PERIOD_NS for k in range(steps)]
+    assert [s.usable for s in samples] == [False] * (WINDOW - 1) + [True] * (steps - WINDOW + 1)
+    for k, sample in enumerate(samples[WINDOW - 1:], start=WINDOW - 1):
+        window = slice(k - WINDOW + 1, k + 1)
+        np.testing.assert_allclose(sample.qdd_gramian, (qd[k + 1] - qd[k - WINDOW + 1]) / (WINDOW * 1e-3),
+                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(sample.q, q[window].mean(axis=0), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(sample.qdd_desired, qdd_desired[window].mean(axis=0), rtol=1e-12)
+    assert 'duplicate' in process.log()
