@@ -128,6 +128,8 @@ def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, t
     composition = Composition(learning=LearningSettings(**FITS, sample_window=window))
     expected = run_in_process(dataclasses.replace(
         composition, plant=dataclasses.replace(composition.plant, seed=3)), steps)
+    drops = {t: s.dropped for t, s in read_info(result.bag).recorder_statistics().items() if s.dropped}
+    assert not drops, drops
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command')
     samples = got['/fl/samples']
     assert [stamp(s) for s in samples] == [(k - window + 1) * PERIOD_NS for k in range(steps)]

@@ -40,7 +40,7 @@ unusable transition, or reaching before the first transition seen, is unusable.
 """
 
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -71,15 +71,15 @@ class SampleValues:
         """The GP input X = (q̄, q̄̇, q̈_g), (3n,)."""
         return np.concatenate([self.q, self.qd, self.qdd_gramian])
 
+    def packed(self) -> np.ndarray:
+        """The six fields as rows of one (6, n) array, in field order."""
+        return np.array((self.q, self.qd, self.qdd_desired, self.qdd_gramian, self.compensation,
+                         self.target))
+
     @classmethod
-    def mean(cls, values: Sequence['SampleValues']) -> 'SampleValues':
-        """Field-wise mean of ``values`` (the one element itself for a single one)."""
-        if len(values) == 1:
-            return values[0]
-        return cls(*(np.mean([getattr(v, name) for v in values], axis=0) for name in _FIELDS))
-
-
-_FIELDS = ('q', 'qd', 'qdd_desired', 'qdd_gramian', 'compensation', 'target')
+    def unpack(cls, rows: np.ndarray) -> 'SampleValues':
+        """Inverse of :meth:`packed`."""
+        return cls(*rows)
 
 
 def transition_values(model: RobotModel, q_k: np.ndarray, qd_k: np.ndarray, q_next: np.ndarray,
@@ -114,7 +114,7 @@ class SampleWindow:
     """Sliding windows of ``steps`` transitions: one sample per transition index, once complete.
 
     Transitions may arrive in any order (realtime pairing); each index is taken once. Indices
-    more than ``horizon`` behind the newest are forgotten.
+    more than ``horizon`` behind the newest are forgotten, and one arriving that late is ignored.
     """
 
     def __init__(self, steps: int, horizon: int) -> None:
@@ -124,8 +124,9 @@ class SampleWindow:
             raise ValueError(f'horizon must be >= steps ({steps}), got {horizon}')
         self.steps = int(steps)
         self.horizon = int(horizon)
-        self._known: Dict[int, Tuple[Optional[SampleValues], str]] = {}
+        self._known: Dict[int, Tuple[Optional[SampleValues], Optional[np.ndarray], str]] = {}
         self._first: Optional[int] = None
+        self._oldest = 0     # no index below it is held (forgetting is amortised O(1) per add)
         self._newest = -1
 
     def __len__(self) -> int:
@@ -140,26 +141,36 @@ class SampleWindow:
         if index in self._known:
             raise ValueError(f'transition {index} was already added')
         if self._first is None:
-            self._first = index
-        if index < self._first:
+            self._first = self._oldest = index
+        if index < self._oldest:
             return []
-        self._known[index] = (values, reason)
+        packed = values.packed() if values is not None and self.steps > 1 else None
+        self._known[index] = (values, packed, reason)
         self._newest = max(self._newest, index)
-        completed = [sample for end in range(index, index + self.steps)
-                     if (sample := self._window(end)) is not None]
-        for stale in [i for i in self._known if i < self._newest - self.horizon]:
-            del self._known[stale]
+        # The known run around index: start … stop, as far as a window through index reaches.
+        lowest, highest = max(index - self.steps + 1, self._first), index + self.steps - 1
+        start = stop = index
+        while start > lowest and start - 1 in self._known:
+            start -= 1
+        while stop < highest and stop + 1 in self._known:
+            stop += 1
+        completed = [self._sample(end) for end in range(index, stop + 1)
+                     if max(end - self.steps + 1, self._first) >= start]
+        while self._oldest < self._newest - self.horizon:
+            self._known.pop(self._oldest, None)
+            self._oldest += 1
         return completed
 
-    def _window(self, end: int) -> Optional[Sample]:
-        """The sample ending at ``end`` if all its transitions are known, else None."""
-        members = range(max(end - self.steps + 1, self._first), end + 1)
-        if any(i not in self._known for i in members):
-            return None
-        if len(members) < self.steps:
+    def _sample(self, end: int) -> Sample:
+        """The sample ending at ``end``, all of whose transitions are known."""
+        if end - self.steps + 1 < self._first:
             return Sample(end, self.steps, None, BEFORE_FIRST)
+        members = range(end - self.steps + 1, end + 1)
         parts = [self._known[i] for i in members]
-        unusable = next((reason for values, reason in parts if values is None), None)
+        unusable = next((reason for values, _, reason in parts if values is None), None)
         if unusable is not None:
             return Sample(end, self.steps, None, unusable)
-        return Sample(end, self.steps, SampleValues.mean([values for values, _ in parts]))
+        if self.steps == 1:
+            return Sample(end, 1, parts[0][0])
+        mean = np.array([packed for _, packed, _ in parts]).mean(axis=0)
+        return Sample(end, self.steps, SampleValues.unpack(mean))

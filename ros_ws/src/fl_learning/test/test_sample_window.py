@@ -127,6 +127,7 @@ def test_old_transitions_are_forgotten_and_bad_sizes_refused(nominal):
     for k in range(1000):
         window.add(k, values)
     assert len(window) <= 11
+    assert window.add(500, values) == []     # arrived after it was forgotten: ignored
     with pytest.raises(ValueError, match='steps'):
         SampleWindow(0, 5)
     with pytest.raises(ValueError, match='horizon'):
