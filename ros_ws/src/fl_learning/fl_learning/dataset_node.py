@@ -97,9 +97,10 @@ class DatasetNode(Node):
     def _publish(self, transitions: list) -> None:
         for transition in transitions:
             self.status.transitions += 1
+            values = self._values(transition)
             try:
-                samples = self.window.add(transition.start.stamp // self.period_ns,
-                                          self._values(transition), transition.reason)
+                samples = self.window.add(transition.start.stamp // self.period_ns, values,
+                                          transition.reason)
             except ValueError as error:   # the same states and command sent twice
                 self._reject(topics.JOINT_STATES, InvalidInput('duplicate', str(error)))
                 continue

@@ -109,6 +109,16 @@ class Sample:
     def usable(self) -> bool:
         return self.values is not None
 
+    @property
+    def x(self) -> Optional[np.ndarray]:
+        """The GP input (3n,), None when unusable."""
+        return None if self.values is None else self.values.x
+
+    @property
+    def y(self) -> Optional[np.ndarray]:
+        """The target Y (n,) [N m], None when unusable."""
+        return None if self.values is None else self.values.target
+
 
 class SampleWindow:
     """Sliding windows of ``steps`` transitions: one sample per transition index, once complete.

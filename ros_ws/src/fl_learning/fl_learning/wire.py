@@ -161,7 +161,7 @@ class Wire:
         if next_stamp <= stamp:
             raise InvalidInput('duration', f'next_stamp must be after the stamp, got {next_stamp} <= '
                                f'{stamp} ns')
-        if not values.get('usable', True):
+        if not values.get('usable', True):   # the fast path decodes usable samples only
             return SampleReading(stamp, next_stamp, False, None, None)
         x = np.concatenate([finite_vector('LearningSample.q', values['q'], self.n),
                             finite_vector('LearningSample.qd', values['qd'], self.n),

@@ -113,10 +113,7 @@ def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSour
                                    period)
         usable = not truth.saturated.any()
         for sample in window.add(k, values if usable else None):
-            if sample.usable:
-                controller.queue(sample.index, sample.values.x, sample.values.target, True)
-            else:
-                controller.queue(sample.index, None, None, False)
+            controller.queue(sample.index, sample.x, sample.y, sample.usable)
         t[row], saturated[row], payload[row] = truth.t, truth.saturated, truth.payload_attached
         for name, value in (('q', truth.position), ('qd', truth.velocity), ('q_measured', q),
                             ('qd_measured', qd), ('qdd_desired', qdd_desired), ('tau', step.torque.tau),
