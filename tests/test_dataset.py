@@ -1,5 +1,11 @@
 """The dataset node alone, fed by this test: one sample per transition, the mean over its window;
-a transition sent twice is refused and counted, and the node goes on."""
+a transition sent twice is refused and counted, and the node goes on; a stop requested while a
+transition waits to be served still publishes its sample."""
+
+import signal
+import time
+from dataclasses import dataclass
+from typing import Dict, List
 
 import numpy as np
 import pytest
@@ -24,11 +30,39 @@ def stamp_of(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(processes, ros_node,
-                                                                             tmp_path):
+@dataclass
+class Feed:
+    """The dataset's inputs as this test publishes them, and what it answers."""
+
+    publishers: Dict[str, object]
+    samples: List[LearningSample]
+    status: List[DatasetStatus]
+    q: np.ndarray
+    qd: np.ndarray
+    qdd_desired: np.ndarray
+    compensation: np.ndarray
+
+    def state(self, k: int) -> None:
+        self.publishers[topics.JOINT_STATES].publish(JointState(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, position=self.q[k].tolist(),
+            velocity=self.qd[k].tolist(), effort=[0.0] * 7))
+
+    def command_and_report(self, k: int) -> None:
+        self.publishers[topics.TORQUE_COMMAND].publish(TorqueCommand(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, effort=[0.0] * 7,
+            effort_nominal=[0.0] * 7, compensation=self.compensation[k].tolist(),
+            qdd_desired=self.qdd_desired[k].tolist()))
+        self.applied(k)
+
+    def applied(self, k: int) -> None:
+        self.publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
+            header=Header(stamp=time_msg(k * PERIOD_NS)), command_stamp=time_msg(k * PERIOD_NS)))
+
+
+def start_dataset(processes, ros_node, tmp_path, steps: int, window: int):
     parameters = tmp_path / 'dataset.yaml'
     parameters.write_text(yaml.safe_dump({'dataset': {'ros__parameters': {
-        'robot_description': iiwa7_urdf(), 'sample_window': WINDOW, 'status_period': 0.001}}}))
+        'robot_description': iiwa7_urdf(), 'sample_window': window, 'status_period': 0.001}}}))
     process = processes('fl_learning', 'dataset', ['--ros-args', '--params-file', str(parameters)])
     publishers = {topic: ros_node.create_publisher(kind, topic, qos.LOOP) for topic, kind in (
         (topics.JOINT_STATES, JointState), (topics.TORQUE_COMMAND, TorqueCommand),
@@ -38,35 +72,26 @@ def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(pro
     ros_node.create_subscription(DatasetStatus, topics.DATASET_STATUS, status.append, qos.STATUS)
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values())
                       and ros_node.count_publishers(topics.SAMPLES) > 0, 30.0), process.log()
-
     rng = np.random.default_rng(0)
-    steps = 6
     q, qd = rng.uniform(-0.5, 0.5, (2, steps + 2, 7))
     qdd_desired, compensation = rng.uniform(-1, 1, (2, steps, 7))
+    return process, Feed(publishers, samples, status, q, qd, qdd_desired, compensation)
 
-    def state(k):
-        publishers[topics.JOINT_STATES].publish(JointState(
-            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, position=q[k].tolist(),
-            velocity=qd[k].tolist(), effort=[0.0] * 7))
 
-    def command_and_report(k):
-        publishers[topics.TORQUE_COMMAND].publish(TorqueCommand(
-            header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, effort=[0.0] * 7,
-            effort_nominal=[0.0] * 7, compensation=compensation[k].tolist(),
-            qdd_desired=qdd_desired[k].tolist()))
-        publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
-            header=Header(stamp=time_msg(k * PERIOD_NS)), command_stamp=time_msg(k * PERIOD_NS)))
-
+def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(processes, ros_node,
+                                                                             tmp_path):
+    steps = 6
+    process, feed = start_dataset(processes, ros_node, tmp_path, steps, WINDOW)
+    samples, status, q, qd, qdd_desired = feed.samples, feed.status, feed.q, feed.qd, feed.qdd_desired
     for k in range(steps):
-        state(k)
-        command_and_report(k)
-    state(steps)
+        feed.state(k)
+        feed.command_and_report(k)
+    feed.state(steps)
     assert spin_until(ros_node, lambda: len(samples) == steps, 10.0), process.log()
-    state(2)
-    state(3)
-    publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
-        header=Header(stamp=time_msg(2 * PERIOD_NS)), command_stamp=time_msg(2 * PERIOD_NS)))
-    state(steps + 1)   # its status report carries the count
+    feed.state(2)
+    feed.state(3)
+    feed.applied(2)
+    feed.state(steps + 1)   # its status report carries the count
     assert spin_until(ros_node, lambda: status and status[-1].inputs_rejected == 1, 10.0), \
         process.log()
 
@@ -81,3 +106,26 @@ def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(pro
         np.testing.assert_allclose(sample.q, q[window].mean(axis=0), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(sample.qdd_desired, qdd_desired[window].mean(axis=0), rtol=1e-12)
     assert 'duplicate' in process.log()
+
+
+def test_a_stop_requested_while_the_last_state_waits_still_publishes_its_sample(processes, ros_node,
+                                                                                tmp_path):
+    """The node is paused, the state that completes the last transition sent, SIGINT queued, the
+    node resumed: the signal and the state are pending together, and the sample still goes out
+    (rclpy's own SIGINT handler shut the context down first and lost it)."""
+    steps = 3
+    process, feed = start_dataset(processes, ros_node, tmp_path, steps, window=1)
+    for k in range(steps):
+        feed.state(k)
+        feed.command_and_report(k)
+    assert spin_until(ros_node, lambda: len(feed.samples) == steps - 1, 10.0), process.log()
+    process.popen.send_signal(signal.SIGSTOP)
+    try:
+        feed.state(steps)
+        time.sleep(0.2)
+        process.popen.send_signal(signal.SIGINT)
+    finally:
+        process.popen.send_signal(signal.SIGCONT)
+    assert spin_until(ros_node, lambda: len(feed.samples) == steps, 10.0), process.log()
+    assert process.popen.wait(10.0) == 0, process.log()
+    assert stamp_of(feed.samples[-1]) == (steps - 1) * PERIOD_NS and feed.samples[-1].usable

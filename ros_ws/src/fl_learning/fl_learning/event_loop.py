@@ -11,6 +11,10 @@ return on SIGINT, so the loop spins in ``spin_once(timeout)`` slices and checks 
 between; and ``spin_once`` runs at most one callback, so conditions are re-checked after every
 message. Services, parameters and the ``/clock`` time source run in the same thread as the
 subscriptions, between two messages.
+
+A stop request (SIGINT/SIGTERM counted by :mod:`fl_learning.stop_request`) ends the loops between
+two callbacks; :func:`drain` then serves what has already arrived, so that the answer to a last
+message still goes out.
 """
 
 import time
@@ -19,7 +23,10 @@ from typing import Callable, Optional, Sequence, Union
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+from fl_learning import stop_request
+
 SLICE = 0.1  # s: the longest the loop blocks before checking for shutdown
+QUIET = 0.1  # s: draining ends once nothing arrived for this long
 
 
 class EventLoop:
@@ -33,7 +40,8 @@ class EventLoop:
             self._executor.add_node(node)
 
     def ok(self) -> bool:
-        return self._context.ok()
+        """The context is valid and no stop was requested."""
+        return self._context.ok() and not stop_request.requested()
 
     def spin_once(self, timeout: float) -> None:
         """Run at most one ready callback, waiting up to ``timeout`` seconds for one."""
@@ -56,7 +64,30 @@ class EventLoop:
         """Serve callbacks for ``seconds`` (or until shutdown)."""
         self.spin_until(lambda: False, seconds)
 
+    def drain(self, timeout: float) -> None:
+        """After a stop request: :func:`drain` with one callback per slice."""
+        if self._context.ok():
+            drain(lambda seconds: self._executor.spin_once(timeout_sec=seconds), timeout)
+
     def destroy(self) -> None:
         for node in self._nodes:
             self._executor.remove_node(node)
         self._executor.shutdown()
+
+
+def drain(spin: Callable[[float], None], timeout: float,
+          served: Optional[Callable[[], int]] = None) -> None:
+    """Serve what has arrived until ``QUIET`` s pass with nothing served, ``timeout`` s pass, or
+    a second signal comes.
+
+    ``spin(seconds)`` serves callbacks for at most that long; ``served()``, if the caller
+    counts, is the number of messages served so far. Without it, a slice that returned early
+    served a callback and one that waited all of ``QUIET`` was quiet.
+    """
+    deadline = time.monotonic() + timeout
+    while stop_request.signals() < 2 and time.monotonic() < deadline:
+        before, started = served() if served else 0, time.monotonic()
+        spin(QUIET)
+        quiet = served() == before if served else time.monotonic() - started >= QUIET
+        if quiet:
+            return

@@ -6,6 +6,11 @@ rmw_fastrtps delivers between them in-process, without the cost of crossing proc
 may define ``check()``, called about every ``CHECK_PERIOD`` seconds between callbacks, to detect
 a peer that stopped answering (it raises :class:`PeerTimeout`), and ``exclusive_loop()``, a loop
 of its own that needs the process to itself (the realtime plant's wall-clock schedule).
+
+SIGINT/SIGTERM only request a stop (:mod:`fl_learning.stop_request`): the loop ends between two
+callbacks, serves what has already arrived (up to ``DRAIN_TIMEOUT``), then destroys the nodes and
+shuts the context down, in that order. A lockstep run's last state is answered and its last
+sample published even when the stop comes right after the plant's last step.
 """
 
 import time
@@ -14,10 +19,13 @@ from typing import Callable, List, Optional, Sequence
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
+from fl_learning import stop_request
 from fl_learning.event_loop import EventLoop
 
-CHECK_PERIOD = 0.1  # s, wall clock
+CHECK_PERIOD = 0.1   # s, wall clock
+DRAIN_TIMEOUT = 1.0  # s: the longest a stopping process serves what has arrived
 
 
 class ConfigurationError(ValueError):
@@ -56,7 +64,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]]
     0 on a requested shutdown, 1 when a node reported a peer timeout or its exclusive loop
     failed, 2 when a node refused its configuration (the reason is logged).
     """
-    rclpy.init(args=args)
+    stop_request.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: List[Node] = []
     logger = rclpy.logging.get_logger('fl')
     try:
@@ -70,7 +79,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]]
                                          'of its own')
             return exclusive[0]()
         _spin(nodes)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except ConfigurationError as error:
         logger.fatal(f'configuration refused: {error}')
@@ -93,6 +102,7 @@ def _spin(nodes: Sequence[Node]) -> None:
             loop.spin_for(CHECK_PERIOD)
             for check in checks:
                 check()
+        loop.drain(DRAIN_TIMEOUT)
     finally:
         loop.destroy()
 

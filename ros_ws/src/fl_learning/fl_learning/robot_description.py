@@ -39,10 +39,11 @@ def _wait_for_latched_urdf(node: Node, timeout: float) -> str:
     loop = EventLoop(node)
     try:
         loop.spin_until(lambda: bool(received), timeout)
+        stopped = not received and not loop.ok()
     finally:
         loop.destroy()
         node.destroy_subscription(subscription)
-    if not node.context.ok():
+    if stopped:   # shut down, or asked to stop, while waiting
         raise ExternalShutdownException()
     urdf: Optional[str] = received[0] if received else None
     if urdf is None:

@@ -10,7 +10,8 @@ encoded and decoded by fl_learning.wire.
 Modes:
 
 * ``lockstep``: publish x_k, wait for the TorqueCommand answering it (stamp t_k), step, repeat.
-  Deterministic; a controller that does not answer within ``command_timeout`` (wall seconds) stops
+  The run is finished when the command answering the last state x_N has arrived (it is not
+  applied), so every state of a run is answered before the graph is stopped. Deterministic; a controller that does not answer within ``command_timeout`` (wall seconds) stops
   the plant with an error naming the topic and its publishers (exit status 1).
 * ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
   ``command_deadline`` into the period for the command answering it, and otherwise applies the
@@ -199,8 +200,7 @@ class PlantNode(Node):
         """Between callbacks: the start condition, and a controller that stopped answering."""
         if self.mode == 'lockstep' and not self.stepping and self._ready():
             self._begin()
-        if not self._done():
-            self.watchdog.check()
+        self.watchdog.check()
 
     def _missing_command(self) -> str:
         stamp = self.plant.k * self.period_ns
@@ -209,24 +209,25 @@ class PlantNode(Node):
                 f'(publishers: {publishers or "none"}): the controller stopped answering')
 
     def _done(self) -> bool:
+        """The last step is taken: t_k reached ``duration``."""
         return self.duration > 0.0 and self.plant.k * self.period_ns >= round(self.duration * 1e9)
 
     def _step_lockstep(self) -> None:
-        """Step while the command answering the current state is there (usually once)."""
-        while self.stepping and not self._done():
+        """Step while the command answering the current state is there (usually once); the
+        answer to the last state finishes the run."""
+        while self.stepping and not self.status.finished:
             stamp = self.plant.k * self.period_ns
             tau = self.commands.pop(stamp, None)
             if tau is None:
                 return
             # Commands answering other states (a duplicate, a stray publisher) are never applied.
             self.commands = {s: c for s, c in self.commands.items() if s > stamp}
-            self._step(tau, stamp, fresh=True)
+            self.watchdog.satisfied()
             if self._done():
-                self.watchdog.satisfied()
                 self._finish()
-            else:
-                self.watchdog.satisfied()
-                self.watchdog.waiting(self._missing_command)
+                return
+            self._step(tau, stamp, fresh=True)
+            self.watchdog.waiting(self._missing_command)
 
     def exclusive_loop(self):
         """Realtime needs the process to itself (its wall-clock schedule); lockstep is reactive."""
@@ -323,10 +324,10 @@ class PlantNode(Node):
             self.status.real_time_factor = steps * self.period_ns * 1e-9 / (now - self.status_wall)
         self.status_wall, self.status_steps = now, self.status.steps
         self.status.header = Header(stamp=time_msg(self.plant.k * self.period_ns))
-        self.status.finished = self._done()
         self.status_pub.publish(self.status)
 
     def _finish(self) -> None:
+        self.status.finished = True
         self._publish_status()
         wall = time.monotonic() - self.wall_start
         sim = self.plant.k * self.period_ns * 1e-9

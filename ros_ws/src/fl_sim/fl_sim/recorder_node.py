@@ -26,6 +26,8 @@ from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
+from fl_learning import stop_request
+from fl_learning.event_loop import drain
 from fl_learning.node_runtime import ConfigurationError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -37,20 +39,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from fl_sim.mcap_bag import (COMPRESSIONS, RECORDER_STATISTICS, BagWriter, BagError, OfferedQos,
                              TopicStatistics, message_class, statistics_metadata)
-from fl_sim.stop_request import StopRequest
 
 # Recorded only when listed in `topics`.
 ROS_INTERNAL_TOPICS = frozenset({'/rosout', '/parameter_events'})
 EXECUTORS: Dict[str, Callable[[], Executor]] = {'events': EventsExecutor,
                                                 'single': SingleThreadedExecutor}
 SPIN_SLICE_S = 0.1   # longest wait between checks for a stop request
-QUIET_S = 0.1        # draining ends once nothing arrived for this long
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,7 @@ class _Recorded:
     stats: TopicStatistics
     single_publisher: bool = True
     last_sequence: Optional[int] = None
+    subscription: Optional[Subscription] = None
 
 
 # rclpy passes message info to callbacks whose signature takes two arguments.
@@ -250,8 +252,9 @@ class RecorderNode(Node):
         recorded = _Recorded(channel_id, TopicStatistics())
         self.recorded[topic] = recorded
         events = SubscriptionEventCallbacks(message_lost=lambda event: self._lost(recorded, event))
-        self.create_subscription(message_type, topic, self._message_callback(recorded), qos,
-                                 raw=True, event_callbacks=events)
+        recorded.subscription = self.create_subscription(
+            message_type, topic, self._message_callback(recorded), qos, raw=True,
+            event_callbacks=events)
         self.get_logger().info(
             f'recording {topic} [{type_name}] {qos.reliability.short_key}, '
             f'{qos.durability.short_key}, {len(publishers)} publisher(s)')
@@ -287,6 +290,7 @@ class RecorderNode(Node):
         if self._finished:
             return
         self._finished = True
+        late = self.take_remaining() if self.context.ok() else 0
         stats = {topic: recorded.stats for topic, recorded in self.recorded.items()}
         self.bag.add_metadata(RECORDER_STATISTICS, statistics_metadata(stats, {
             'started_ns': self.started_ns, 'stopped_ns': time.time_ns(),
@@ -294,13 +298,30 @@ class RecorderNode(Node):
         self.bag.close()
         dropped = {topic: s.dropped for topic, s in stats.items() if s.dropped}
         self.get_logger().info(f'wrote {self.received} messages on {len(stats)} topics to '
-                               f'{self.config.output}; dropped {sum(dropped.values())}')
+                               f'{self.config.output} ({late} taken after the executor went '
+                               f'quiet); dropped {sum(dropped.values())}')
         if dropped:
             self.get_logger().warning(f'dropped messages per topic: {dropped}')
         never = sorted(set(self.config.topics) - set(stats))
         if never:
             self.get_logger().warning(f'requested topics never published: {never}')
 
+    def take_remaining(self) -> int:
+        """Write what the subscriptions still hold, taken directly, past the executor; the count.
+
+        Draining ends on a quiet slice, which the executor's events decide; this take leaves
+        nothing that the middleware had delivered when the file closes.
+        """
+        taken = 0
+        for recorded in self.recorded.values():
+            subscription = recorded.subscription
+            on_message = subscription.callback
+            with subscription.handle:
+                while (message := subscription.handle.take_message(subscription.msg_type,
+                                                                   True)) is not None:
+                    on_message(*message)
+                    taken += 1
+        return taken
 
     def destroy_node(self) -> None:
         self.finish()
@@ -311,20 +332,9 @@ def _spin_slice(executor: Executor, seconds: float) -> None:
     executor.spin_until_future_complete(Future(), timeout_sec=seconds)
 
 
-def drain(node: RecorderNode, executor: Executor, stop: StopRequest) -> None:
-    """Take what the middleware still holds: until quiet, ``drain_timeout`` or a second signal."""
-    deadline = time.monotonic() + node.config.drain_timeout
-    received = node.received
-    while stop.signals < 2 and time.monotonic() < deadline:
-        _spin_slice(executor, QUIET_S)
-        if node.received == received:
-            return
-        received = node.received
-
-
 def main(args=None) -> None:
     """Record until SIGINT/SIGTERM; exit 0, or 2 when the configuration is refused."""
-    stop = StopRequest()
+    stop_request.install()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
@@ -333,10 +343,11 @@ def main(args=None) -> None:
         node = RecorderNode()
         executor = EXECUTORS[node.config.executor]()
         executor.add_node(node)
-        while not stop.signals:
+        while not stop_request.requested():
             _spin_slice(executor, SPIN_SLICE_S)
         node.stop_discovery()
-        drain(node, executor, stop)
+        drain(lambda seconds: _spin_slice(executor, seconds), node.config.drain_timeout,
+              lambda: node.received)
     except ConfigurationError as error:
         rclpy.logging.get_logger('recorder').fatal(f'configuration refused: {error}')
         status = 2

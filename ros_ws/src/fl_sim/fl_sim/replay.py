@@ -22,9 +22,9 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
+from fl_learning import stop_request
 from fl_sim.mcap_bag import (BagInfo, OfferedQos, has_leading_stamp, iter_messages,
                              message_class, read_info)
-from fl_sim.stop_request import StopRequest
 
 CLOCK_TOPIC = '/clock'
 SLEEP_SLICE_S = 0.1   # longest sleep between checks for a stop request
@@ -122,7 +122,7 @@ class Replayer:
                 return missing
             time.sleep(0.01)
 
-    def play(self, stop: StopRequest) -> bool:
+    def play(self) -> bool:
         """One pass over the bag; False if stopped by a signal."""
         origin_log = None
         origin_wall = time.monotonic_ns()
@@ -131,7 +131,7 @@ class Replayer:
             if origin_log is None:
                 origin_log = message.log_time
             due = origin_wall + (message.log_time - origin_log) / self.options.rate
-            if not _sleep_until(due, stop):
+            if not _sleep_until(due):
                 return False
             if message.topic in self.stamped and (last_clock is None
                                                   or message.publish_time > last_clock):
@@ -148,8 +148,8 @@ class Replayer:
         self.clocks_published += 1
 
 
-def _sleep_until(due_ns: float, stop: StopRequest) -> bool:
-    while not stop.signals:
+def _sleep_until(due_ns: float) -> bool:
+    while not stop_request.requested():
         remaining = (due_ns - time.monotonic_ns()) * 1e-9
         if remaining <= EARLY_S:
             return True
@@ -163,8 +163,8 @@ def run(bag: Path, options: ReplayOptions) -> int:
     if info.truncation:
         print(f'replay: {bag} is truncated ({info.truncation}); replaying its '
               f'{info.message_count} readable messages', flush=True)
+    stop_request.install()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
     node = rclpy.create_node('bag_replay')
     try:
         replayer = Replayer(node, info, options)
@@ -175,7 +175,7 @@ def run(bag: Path, options: ReplayOptions) -> int:
                       f'{", ".join(missing)}', flush=True)
                 return 3
         started = time.monotonic()
-        while replayer.play(stop) and options.loop:
+        while replayer.play() and options.loop:
             pass
         duration = time.monotonic() - started
         for publisher in replayer.all_publishers():

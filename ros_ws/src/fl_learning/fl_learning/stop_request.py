@@ -1,0 +1,36 @@
+"""SIGINT/SIGTERM as a request to stop: a count the process's loops read, never an exception.
+
+rclpy's own handlers (``SignalHandlerOptions.ALL``) shut the context down from a signal thread
+and raise KeyboardInterrupt in the main thread wherever it happens to be. Inside a callback that
+loses work: a publish on the shut-down context fails (the answer to the last state never leaves),
+and a recorder interrupted in the middle of a write leaves a chunk that does not parse. With
+:func:`install` (and ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``) a signal only
+counts. The first asks the process to stop after the callback it is in, once it has served what
+already arrived (:meth:`fl_learning.event_loop.EventLoop.drain`); a second, to stop at once.
+The count belongs to the process, as signals do.
+"""
+
+import signal
+
+_signals = 0
+
+
+def install() -> None:
+    """Count SIGINT and SIGTERM from now on (call from the main thread)."""
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, _count)
+
+
+def _count(number, frame) -> None:
+    global _signals
+    _signals += 1
+
+
+def signals() -> int:
+    """SIGINT/SIGTERM received since :func:`install`."""
+    return _signals
+
+
+def requested() -> bool:
+    """True once a stop was requested."""
+    return _signals > 0
