@@ -70,8 +70,9 @@ def in_process():
         composition, plant=dataclasses.replace(composition.plant, seed=3)), STEPS)
 
 
-def test_every_state_is_answered_and_every_step_recorded(runs):
-    bag = runs['separate'].bag
+@pytest.mark.parametrize('layout', ['separate', 'grouped'])
+def test_every_state_is_answered_and_every_step_recorded(runs, layout):
+    bag = runs[layout].bag
     info = read_info(bag)
     assert info.finished
     assert sum(s.dropped for s in info.recorder_statistics().values()) == 0

@@ -5,7 +5,7 @@ plant last with ``autostart`` off (each in its process, or grouped, see ``LAYOUT
 topic of the loop has its publisher and subscribers on the graph, and the recorder subscribes to
 every published topic, the plant's ``~/start`` service starts stepping.
 Progress (sim time, real-time factor, samples, active-set size) comes from the status topics.
-When the plant reports ``finished`` every node gets SIGINT, the recorder last, so the bag is
+When the plant reports ``finished`` every process gets SIGINT, the recorder's last, so the bag is
 complete. A node that exits early or non-zero stops the run: the others are stopped, the
 recorder finishes its file, and the result names the node and shows the end of its log.
 """
@@ -264,9 +264,10 @@ def run_graph(options: GraphOptions) -> GraphResult:
         cpu = {name: used - cpu_start.get(name, 0.0) for name, used in graph.cpu_seconds().items()}
     finally:
         sim = graph.sim_time
-        codes = graph.stop([label for label in graph.processes if label != 'recorder'])
+        last = [label for label in graph.processes if 'recorder' in label.split('+')]
+        codes = graph.stop([label for label in graph.processes if label not in last])
         graph.spin(0.2)
-        codes.update(graph.stop(['recorder'], timeout=120.0))   # it drains what it has queued
+        codes.update(graph.stop(last, timeout=120.0))   # it drains what it has queued
         graph.close()
     logs = {name: process.log_path for name, process in graph.processes.items()}
     if failure is None:
