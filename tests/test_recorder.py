@@ -11,6 +11,9 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.duration import Duration
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -20,6 +23,7 @@ from mcap_ros2.decoder import DecoderFactory
 from fl_sim.mcap_bag import (MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING_MSG, iter_messages,
                              message_definition, read_info, read_topics)
 from fl_sim.processes import ros_arguments
+from fl_sim.recorder_node import RecorderNode
 from support import python_script
 from support.graph_traffic import LATCHED_TOPICS, RATE_TOPICS, TrafficMessages, stamp_ns
 
@@ -226,3 +230,30 @@ def test_existing_output_is_never_overwritten(processes, tmp_path):
     recorder.popen.wait(30.0)
     assert recorder.returncode == 2 and 'never overwrites' in recorder.log()
     assert output.read_bytes() == b'precious'
+
+
+def test_finishing_writes_what_the_subscriptions_hold_though_no_executor_took_it(ros_node,
+                                                                                 tmp_path):
+    """The executor never spins here: every message reaches the file through take_remaining."""
+    output = tmp_path / 'held.mcap'
+    publisher = ros_node.create_publisher(JointState, '/held', 10)
+    recorder = RecorderNode(context=ros_node.context, parameter_overrides=[
+        Parameter('output', value=str(output)), Parameter('topics', value=['/held'])])
+    try:
+        deadline = time.monotonic() + 10.0
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            recorder.discover()
+            time.sleep(0.05)
+        assert publisher.get_subscription_count() == 1
+        for k in range(5):
+            publisher.publish(JointState(name=[f'joint_{k}']))
+        assert publisher.wait_for_all_acked(Duration(seconds=10))
+        assert recorder.take_remaining() == 5
+        assert recorder.take_remaining() == 0
+    finally:
+        recorder.destroy_node()   # finishes the bag
+    info = read_info(output)
+    assert info.finished and info.message_counts == {'/held': 5}
+    assert info.recorder_statistics()['/held'].received == 5
+    assert [msg.name for _, _, msg in read_topics(output, ['/held'])['/held']] == [
+        [f'joint_{k}'] for k in range(5)]

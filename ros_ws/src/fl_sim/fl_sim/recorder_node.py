@@ -185,8 +185,9 @@ _MESSAGE_AND_INFO = inspect.Signature([
 class RecorderNode(Node):
     """Discovers topics, subscribes raw with adapted QoS, writes every message to the bag."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, **node_options) -> None:
+        """``node_options`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
+        super().__init__('recorder', **node_options)
         self.config = declare_config(self)
         self.config.output.parent.mkdir(parents=True, exist_ok=True)
         try:
