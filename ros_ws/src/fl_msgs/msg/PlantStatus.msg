@@ -11,4 +11,4 @@ uint64 steps_saturated            # steps with at least one joint torque saturat
 float64 real_time_factor          # sim time / wall time over the last status period
 uint64 deadline_misses            # realtime: steps finished after their period had ended
 bool holding                      # the safe hold command is being applied now
-bool finished                     # the run is over: duration simulated (lockstep: last state answered)
+bool finished                     # run over: duration simulated (lockstep: last state answered)

@@ -11,8 +11,9 @@ Modes:
 
 * ``lockstep``: publish x_k, wait for the TorqueCommand answering it (stamp t_k), step, repeat.
   The run is finished when the command answering the last state x_N has arrived (it is not
-  applied), so every state of a run is answered before the graph is stopped. Deterministic; a controller that does not answer within ``command_timeout`` (wall seconds) stops
-  the plant with an error naming the topic and its publishers (exit status 1).
+  applied), so every state of a run is answered before the graph is stopped. Deterministic; a
+  controller that does not answer within ``command_timeout`` (wall seconds) stops the plant with
+  an error naming the topic and its publishers (exit status 1).
 * ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
   ``command_deadline`` into the period for the command answering it, and otherwise applies the
   last one it has (counted as late). Without any command for ``command_timeout`` it applies the
