@@ -3,6 +3,7 @@
 * ceiling 1 — a bare rclpy ping-pong between two processes (bench.pingpong): a lockstep step
   needs at least one such round trip (state → controller → torque), so steps/s ≤ round trips/s;
 * ceiling 2 — the in-process composition of the same modules (fl_sim.composition), no ROS;
+  also with the GP off: what the plant, FL law, MPC and dataset cost without messages or GP;
 * the graph, GP on and recording, in each process layout (fl_sim.graph.LAYOUTS), with the CPU
   each process used per sim second (where the time goes);
 * realtime mode at 1 kHz for 20 s (quick: 5 s), not recorded: the plant's deadline-miss and
@@ -18,6 +19,7 @@ import time
 from pathlib import Path
 
 from bench.common import print_table
+from fl_learning.controller import LearningSettings
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import LAYOUTS, GraphOptions, run_graph
 
@@ -33,9 +35,9 @@ def pingpong(seconds: float) -> dict:
     return json.loads(out)
 
 
-def in_process(seconds: float) -> dict:
+def in_process(seconds: float, learning: LearningSettings = LearningSettings()) -> dict:
     started = time.perf_counter()
-    run_in_process(Composition(), round(seconds * 1000))
+    run_in_process(Composition(learning=learning), round(seconds * 1000))
     wall = time.perf_counter() - started
     return {'sim_s': seconds, 'wall_s': wall, 'real_time_factor': seconds / wall}
 
@@ -62,6 +64,7 @@ def run(quick: bool) -> dict:
         directory = Path(tmp)
         ceiling = pingpong(3.0 if quick else 10.0)
         composed = in_process(seconds)
+        composed_nominal = in_process(seconds, LearningSettings(gp='none'))
         layouts = {layout: graph(directory, seconds, layout=layout) for layout in LAYOUTS}
         # Not recorded: on 2 cores the recorder of a realtime run falls behind, and its backlog
         # would be the measurement (tests/test_graph.py checks that drops are counted).
@@ -76,13 +79,15 @@ def run(quick: bool) -> dict:
                  for layout, r in layouts.items()])
     print_table('ceilings', ['what', 'figure'],
                 [['bare rclpy ping-pong, round trips/s', ceiling['round_trips_per_s']],
-                 ['in-process composition, RTF', composed['real_time_factor']]])
+                 ['in-process composition, RTF', composed['real_time_factor']],
+                 ['in-process composition, GP off, RTF', composed_nominal['real_time_factor']]])
     misses = realtime['deadline_misses'] / max(realtime['steps'], 1)
     late = realtime['commands_late'] / max(realtime['steps'], 1)
     print_table(f'realtime, 1 kHz, {realtime_seconds:g} s (target: deadline misses <= 1 %)',
                 ['deadline misses', 'late commands', 'RTF'],
                 [[f'{100 * misses:.1f} %', f'{100 * late:.1f} %', realtime['real_time_factor']]])
-    return {'pingpong': ceiling, 'in_process': composed, 'lockstep': layouts,
+    return {'pingpong': ceiling, 'in_process': composed, 'in_process_gp_off': composed_nominal,
+            'lockstep': layouts,
             'ratios': {layout: {'to_pingpong': steps_per_s[layout] / ceiling['round_trips_per_s'],
                                 'to_in_process': layouts[layout]['real_time_factor']
                                 / composed['real_time_factor']} for layout in layouts},
