@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from fl_learning.controller import LearningSettings
+from fl_mpc.reference import SinusoidalReference
 from fl_msgs.msg import AccelerationCommand
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import GraphOptions, run_graph
@@ -207,12 +208,16 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
 
 def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path):
     # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
-    # share of the 2 cores small, so that some steps are on time even under load. (Two full-suite
-    # runs with the GP had no usable paired sample; alone, or beside two busy loops, it had
-    # hundreds. Each test now also gets a domain no test before it used.)
+    # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
+    # late commands saturated the drive in up to two thirds of the steps, and a saturated step
+    # gives no usable sample (one suite run in four had none). With a tenth of the paper's
+    # amplitudes, 5 trial runs had 442 to 781 usable samples checked.
+    paper = SinusoidalReference.paper_task()
+    gentle = {'task': 'sinusoid', 'initial': paper.initial.tolist(),
+              'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
     result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none',
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
-                                    progress=False))
+                                    progress=False, parameters={'reference': gentle}))
     assert result.exit_code == 0, result.message
     assert result.wall_time >= 2.0
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',
@@ -228,7 +233,7 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     checked = [(s, c) for s, c in paired if c is not None]
     print(f'{len(checked)} of {len(got["/fl/samples"])} samples checked; unusable: '
           f'{sorted({s.unusable_reason for s in got["/fl/samples"] if not s.usable})}')
-    assert checked   # how many depends on the load: on 2 busy cores most steps are late and saturate
+    assert checked   # how many depends on the load
     for sample, command in checked:
         assert list(sample.qdd_desired) == list(command.qdd_desired)
         assert list(sample.compensation) == list(command.compensation)
