@@ -3,7 +3,7 @@
 rclpy's own handlers (``SignalHandlerOptions.ALL``) shut the context down from a signal thread
 and raise KeyboardInterrupt in the main thread wherever it happens to be. Inside a callback that
 loses work: a publish on the shut-down context fails (the answer to the last state never leaves),
-and a recorder interrupted in the middle of a write leaves a chunk that does not parse. With
+and a recorder interrupted in the middle of a write can leave a chunk that does not parse. With
 :func:`install` (and ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``) a signal only
 counts. The first asks the process to stop after the callback it is in, once it has served what
 already arrived (:meth:`fl_learning.event_loop.EventLoop.drain`); a second, to stop at once.

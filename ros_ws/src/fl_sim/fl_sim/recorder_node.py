@@ -95,7 +95,8 @@ PARAMETERS = {
     'flush_period': (1.0, _real(0.0, 3600.0, 'close the open chunk at least this often [s]; '
                                              '0: by size only')),
     'drain_timeout': (1.0, _real(0.0, 60.0, 'after SIGINT/SIGTERM, take queued messages for at '
-                                            'most this long [s]')),
+                                            'most this long [s] (alone; in a container, '
+                                            'the container drains, 1 s)')),
     'executor': ('events', _text(f'rclpy executor: one of {sorted(EXECUTORS)}')),
 }
 
