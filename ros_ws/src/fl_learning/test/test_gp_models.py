@@ -5,7 +5,6 @@ import pickle
 
 import numpy as np
 import pytest
-from scipy.linalg import blas
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from threadpoolctl import threadpool_limits
@@ -270,13 +269,20 @@ def test_a_pickled_model_keeps_learning_bit_for_bit(model_class):
                                   copy.predict_batch(queries, True)[1])
 
 
-def test_blas_rank_one_update_writes_in_place():
-    """The sparse model relies on dger updating the Fortran-ordered transpose in place."""
-    matrices = np.zeros((2, 3, 3))
-    vector = np.arange(3.0)
-    result = blas.dger(1.0, vector, vector + 1.0, a=matrices[1].T, overwrite_a=1)
-    assert np.shares_memory(result, matrices)
-    np.testing.assert_array_equal(matrices[1], np.outer(vector + 1.0, vector))
+def test_any_valid_argument_runs_the_one_compiled_update():
+    """A second numba specialisation would compile for ~10 s inside the 1 kHz loop: strided,
+    integer or list inputs and integer settings must reach the loops converted."""
+    from fl_learning.gp import kernel, sparse
+    hyperparameters, inputs, outputs, queries = problem(9, 3, 4, 30)
+    model = SparseOnlineGP(hyperparameters, SparseConfig(capacity=5, novelty_threshold=0,
+                                                         forgetting_rate=0))
+    for x, y in zip(np.asfortranarray(inputs), np.asfortranarray(outputs)):
+        assert model.update(x[::1], y).accepted
+    assert model.update(inputs[0].tolist(), np.rint(outputs[0]).astype(int)).accepted
+    model.predict(queries[::2, 0].repeat(2)[:4])
+    model.predict(np.asfortranarray(queries)[0])
+    assert len(sparse._absorb.signatures) == 1
+    assert len(kernel.covariances.signatures) == 1
 
 
 def test_invalid_configurations_are_refused():

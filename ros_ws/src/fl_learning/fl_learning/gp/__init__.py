@@ -9,6 +9,7 @@ normalised inputs X = (q, q̇, q̈):
 - :func:`fit_hyperparameters`: maximum marginal likelihood, a pure function for a worker.
 - :class:`OnlineLearner`: what the controller uses (validation, counters, fit schedule).
 - :func:`save_model` / :func:`load_model`: one ``.npz`` file.
+- :func:`warm_up`: compile (or load from numba's cache) the loops of the 1 kHz path.
 """
 
 from .exact import ExactConfig, ExactGP
@@ -19,7 +20,7 @@ from .learner import LearnerConfig, LearnerCounters, OnlineLearner
 from .normalization import Normalization
 from .refit import FitOutcome, FitProblem, new_model, solve_fit
 from .samples import UpdateResult
-from .sparse import SparseConfig, SparseOnlineGP
+from .sparse import SparseConfig, SparseOnlineGP, warm_up
 from .storage import load_model, read_model_file, save_model
 from .window import SampleWindow
 
@@ -27,4 +28,4 @@ __all__ = ['ExactConfig', 'ExactGP', 'FitConfig', 'FitOutcome', 'FitProblem', 'F
            'Hyperparameters', 'LearnerConfig', 'LearnerCounters', 'Normalization', 'OnlineLearner',
            'SampleWindow', 'SparseConfig', 'SparseOnlineGP', 'SquaredExponentialARD',
            'UpdateResult', 'fit_hyperparameters', 'load_model', 'log_marginal_likelihood',
-           'new_model', 'read_model_file', 'save_model', 'solve_fit']
+           'new_model', 'read_model_file', 'save_model', 'solve_fit', 'warm_up']

@@ -7,11 +7,15 @@ For joint j (paper §4.1: "a squared exponential kernel is employed")::
 All joints share the inputs, so one evaluation against a set of points Z returns every joint's
 covariances at once: ``exp(W (Z - x)²ᵀ + log σ_f²)`` with W = -1 / (2 ℓ²) of shape (n_out, d),
 one small matrix product for all joints. Distances are formed as differences (not by expanding
-the square), so a point's covariance with itself is exactly σ_f².
+the square), so a point's covariance with itself is σ_f² to the last bit of exp(log σ_f²).
+
+One input against Z (:func:`covariances`, the 1 kHz path) is compiled by numba: as NumPy calls
+it cost ~14 µs for M = 100, mostly call overhead.
 """
 
-from typing import Optional
+from typing import NamedTuple, Optional
 
+import numba
 import numpy as np
 
 from .hyperparameters import Hyperparameters
@@ -30,7 +34,8 @@ class SquaredExponentialARD:
         #: σ_f², shape (n_out,).
         self.signal_variance = np.array(hyperparameters.signal_variance)
         self._weights = -0.5 / hyperparameters.length_scales**2          # W (n_out, d)
-        self._log_signal = np.log(self.signal_variance)[:, None]          # (n_out, 1)
+        self._weights_t = np.ascontiguousarray(self._weights.T)           # Wᵀ (d, n_out)
+        self._log_signal = np.log(self.signal_variance)                   # (n_out,)
 
     @property
     def n_out(self) -> int:
@@ -40,31 +45,30 @@ class SquaredExponentialARD:
     def dim(self) -> int:
         return self._weights.shape[1]
 
-    def workspace(self, rows: int) -> np.ndarray:
-        """A buffer for :meth:`cross` with ``rows`` points (contiguous: the element-wise steps
-        on it measured 2-4x faster than on a strided view)."""
-        return np.empty((rows, self.dim))
+    def workspace(self, rows: int) -> 'CrossWorkspace':
+        """Buffers for :meth:`cross` with ``rows`` points, so that the 1 kHz path allocates
+        nothing."""
+        return CrossWorkspace(np.empty((rows, self.dim)), np.empty((rows, self.n_out)),
+                              np.empty((self.n_out, rows)))
 
-    def cross(self, points: np.ndarray, x: np.ndarray, out: Optional[np.ndarray] = None,
-              work: Optional[np.ndarray] = None) -> np.ndarray:
+    def cross(self, points: np.ndarray, x: np.ndarray,
+              work: Optional['CrossWorkspace'] = None) -> np.ndarray:
         """Covariances k_j(z_m, x) of one input x (d,) with points Z (m, d), shape (n_out, m).
 
-        ``out`` (n_out, m) and ``work`` (from :meth:`workspace`) are optional preallocated
-        buffers; the 1 kHz path passes them to avoid allocation.
+        With ``work`` (from :meth:`workspace`) the result is its ``out`` buffer, overwritten by
+        the next call.
         """
         if work is None:
             work = self.workspace(len(points))
-        np.subtract(points, x, out=work)
-        np.square(work, out=work)
-        out = np.matmul(self._weights, work.T, out=out)
-        out += self._log_signal
-        return np.exp(out, out=out)
+        covariances(points, np.ascontiguousarray(x, dtype=float), self._weights_t,
+                    self._log_signal, work)
+        return work.out
 
     def matrix(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Covariance matrices K_j(A, B) of every joint, shape (n_out, len(A), len(B))."""
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
-        weights, log_signal = self._weights, self._log_signal[:, 0]
+        weights, log_signal = self._weights, self._log_signal
         result = np.empty((self.n_out, len(a), len(b)))
         rows = max(1, _BLOCK_ELEMENTS // max(1, len(b) * self.dim))
         for start in range(0, len(a), rows):
@@ -72,3 +76,30 @@ class SquaredExponentialARD:
             exponent = np.moveaxis(block @ weights.T + log_signal, -1, 0)
             result[:, start:start + rows, :] = np.exp(exponent)
         return result
+
+
+class CrossWorkspace(NamedTuple):
+    """Buffers of :func:`covariances` for m points: (Z - x)² (m, d), exponents (m, n_out) and
+    the result (n_out, m)."""
+
+    squares: np.ndarray
+    exponents: np.ndarray
+    out: np.ndarray
+
+
+@numba.njit(cache=True)
+def covariances(points: np.ndarray, x: np.ndarray, weights_t: np.ndarray,
+                log_signal: np.ndarray, work: CrossWorkspace) -> None:
+    """work.out[j, m] = exp(Σ_d W_j,d (z_m,d - x_d)² + log σ_f,j²) for Z (m, d), x (d,),
+    Wᵀ (d, n_out) and log σ_f² (n_out,)."""
+    squares, exponents, out = work
+    if points.shape[0] == 0:
+        return
+    for m in range(points.shape[0]):
+        for c in range(points.shape[1]):
+            difference = points[m, c] - x[c]
+            squares[m, c] = difference * difference
+    np.dot(squares, weights_t, exponents)
+    for j in range(out.shape[0]):
+        for m in range(out.shape[1]):
+            out[j, m] = np.exp(exponents[m, j] + log_signal[j])

@@ -22,7 +22,7 @@ from .hyperparameters import Hyperparameters
 from .normalization import Normalization
 from .refit import MODEL_KINDS, FitOutcome, FitProblem, new_model, solve_fit
 from .samples import QUEUED, REJECTED, REPLACED, ADDED, UpdateResult, rejected, sample_problem
-from .sparse import SparseConfig
+from .sparse import SparseConfig, warm_up
 from .storage import read_model_file, save_model
 from .window import SampleWindow
 
@@ -154,6 +154,7 @@ class OnlineLearner:
                              f'{hyperparameters.dim}, need {n_joints} on R^{self.model_dim}')
         self._initial_hyperparameters = hyperparameters
         self._query = np.empty(self.dim)
+        warm_up()
         self.reset()
 
     def reset(self) -> None:

@@ -66,16 +66,23 @@ S stays between 0 and the prior: bounded, no wind-up.
 Numerics, all at deterministic moments: P is rebuilt from a Cholesky factorisation of K + D
 every ``refactor_interval`` active-set changes (adds and removals), which also symmetrises C.
 Variances are clipped to [0, σ_f²]; s ≥ σ_n² > 0.
+
+Cost: an update is a handful of passes over fixed-size arrays, but as NumPy calls it took ~60
+of them, whose overhead cost more than the arithmetic (p50 ~330 µs at M = 100). The update is
+therefore one function compiled by numba (:func:`_absorb` and its parts, cached on disk): the
+rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected and applied
+at the end in one pass over each matrix; the removal reads the columns it needs through the
+pending changes.
 """
 
 from dataclasses import dataclass
-from typing import Dict, Tuple, Union
+from typing import Dict, NamedTuple, Tuple, Union
 
+import numba
 import numpy as np
-from scipy.linalg import blas
 
 from .hyperparameters import Hyperparameters
-from .kernel import SquaredExponentialARD
+from .kernel import CrossWorkspace, SquaredExponentialARD
 from .samples import (ABSORBED, ADDED, REPLACED, UpdateResult, check_batch, check_query, rejected,
                       sample_problem)
 
@@ -130,8 +137,8 @@ class SparseOnlineGP:
     Arrays have one spare slot (M + 1): a new point enters before the least useful one leaves.
     Free slots hold zeros in α, P and C, so every operation runs on the full, fixed-size arrays:
     the cost of an update does not depend on how many points are active. Per joint, P, C
-    and αᵀ are stacked into one (2 (M + 1) + 1, M + 1) array, so one batched matrix-vector
-    product gives P k, C k and μ = αᵀk for all joints.
+    and αᵀ are stacked into one (2 (M + 1) + 1, M + 1) array, so one matrix-vector product
+    gives P k, C k and μ = αᵀk.
     """
 
     def __init__(self, hyperparameters: Hyperparameters, config: SparseConfig = SparseConfig()):
@@ -139,8 +146,6 @@ class SparseOnlineGP:
         self.hyperparameters = hyperparameters
         self.kernel = SquaredExponentialARD(hyperparameters)
         self._signal = self.kernel.signal_variance
-        self._inverse_signal = 1.0 / self._signal
-        self._signal_std = np.sqrt(self._signal)
         self._noise = np.array(hyperparameters.noise_variance)
         n, d, slots = self.n_out, self.dim, config.capacity + 1
         self._slots = slots
@@ -151,9 +156,7 @@ class SparseOnlineGP:
         self._stack_views()
         self._inducing_noise = np.zeros((n, slots))        # D, zero on free slots
         self._changes = 0                                   # since the last re-factorisation
-        self._work = self.kernel.workspace(slots)
-        self._k = np.empty((n, slots))
-        self._products = np.empty((n, 2 * slots + 1, 1))
+        self._work = _Workspace.allocate(n, d, slots)
 
     def _stack_views(self) -> None:
         slots = self._slots
@@ -205,7 +208,7 @@ class SparseOnlineGP:
         observation's.
         """
         x = check_query(x, self.dim)
-        k = self.kernel.cross(self._inputs, x, out=self._k, work=self._work)
+        k = self.kernel.cross(self._inputs, x, work=self._work.cross)
         mean = np.vecdot(k, self._alpha)
         if not return_variance:
             return mean
@@ -241,102 +244,25 @@ class SparseOnlineGP:
         problem = sample_problem(x, y, self.dim, self.n_out)
         if problem:
             return rejected(problem)
-        return self._absorb(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        return self._absorb(x, y)
 
     def _absorb(self, x: np.ndarray, y: np.ndarray) -> UpdateResult:
-        """:meth:`update` for a sample already checked by the caller.
-
-        The rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected
-        and applied at the end in one pass over each matrix (:class:`_LowRankUpdate`); the
-        removal reads the columns it needs through the pending changes.
-        """
-        config, slots = self.config, self._slots
-        k = self.kernel.cross(self._inputs, x, out=self._k, work=self._work)
-        products = np.matmul(self._stack, k[:, :, None], out=self._products)[:, :, 0]
-        h = products[:, :slots]
-        ck = products[:, slots:2 * slots]
-        residual = y - products[:, -1]
-        variance = self._variance(np.vecdot(k, ck))                        # σ²(x)
-        unexplained = np.maximum(self._signal - np.vecdot(k, h), 0.0)     # γ
-        projection = _LowRankUpdate(self._projection)
-        covariance = _LowRankUpdate(self._covariance)
-        action, added = ABSORBED, -1
-        if self._size == 0 or (unexplained * self._inverse_signal).max() > config.novelty_threshold:
-            added = self._add_point(x, k, h, unexplained, projection)
-            action = ADDED
-        gain = ck + h                                                      # v = P S P k
-        along = np.maximum(np.vecdot(k, gain), _TINY * self._signal)      # q = hᵀ S h
-        prior = np.vecdot(k, h)                                            # hᵀ (K + D) h
-        inflation = np.minimum(config.forgetting_rate,
-                               np.maximum(prior - along, 0.0) / along)     # δ
-        innovation = self._noise + variance + inflation * along           # s
-        gain *= (1.0 + inflation)[:, None]                                 # v' = (1 + δ) v
-        self._alpha += gain * (residual / innovation)[:, None]
-        covariance.add(gain * (inflation / (along * (1.0 + inflation)**2)
-                               - 1.0 / innovation)[:, None], gain)
-        removed = -1
-        if self._size > config.capacity:
-            removed = self._least_useful(projection.diagonal())
-            self._remove_point(removed, projection, covariance)
-            action = ABSORBED if removed == added else REPLACED
-        projection.apply()
-        covariance.apply()
-        if removed >= 0:
-            self._free_slot(removed)
+        """:meth:`update` for a sample already checked by the caller (see :func:`_absorb`)."""
+        config = self.config
+        x = np.ascontiguousarray(x, dtype=float)
+        k = self.kernel.cross(self._inputs, x, work=self._work.cross)
+        added, removed = _absorb(
+            x, np.ascontiguousarray(y, dtype=float), k, self._inputs, self._active, self._stack,
+            self._inducing_noise, self._size, self._signal, self._noise, int(config.capacity),
+            float(config.novelty_threshold), float(config.forgetting_rate), float(config.jitter),
+            float(config.min_pivot), self._work)
+        self._size += (added >= 0) - (removed >= 0)
+        self._changes += (added >= 0) + (removed >= 0)
         if self._changes >= config.refactor_interval:
             self.refactor()
-        return UpdateResult(True, action, '', residual)
-
-    def _add_point(self, x: np.ndarray, k: np.ndarray, h: np.ndarray, unexplained: np.ndarray,
-                   projection: '_LowRankUpdate') -> int:
-        """Make x an inducing input in the first free slot: border P (Schur complement, queued
-        on ``projection``), keep α and C (their new entries are zero), and turn k and h into the
-        covariances with and the projection on the grown set."""
-        slot = int(np.argmin(self._active))
-        pivot = (np.maximum(unexplained, self.config.min_pivot * self._signal)
-                 + self.config.jitter * self._signal)
-        border = h.copy()
-        border[:, slot] = -1.0
-        projection.add(border / pivot[:, None], border)
-        h -= border * (unexplained / pivot)[:, None]
-        k[:, slot] = self._signal
-        self._inputs[slot] = x
-        self._active[slot] = True
-        self._inducing_noise[:, slot] = pivot - unexplained
-        self._size += 1
-        self._changes += 1
-        return slot
-
-    def _least_useful(self, projection_diagonal: np.ndarray) -> int:
-        """Active slot with the smallest score max_j |α_j,i| / (P_j,ii σ_f,j)."""
-        slots = np.flatnonzero(self._active)
-        scores = np.max(np.abs(self._alpha[:, slots])
-                        / (projection_diagonal[:, slots] * self._signal_std[:, None]), axis=0)
-        return int(slots[np.argmin(scores)])
-
-    def _remove_point(self, slot: int, projection: '_LowRankUpdate',
-                      covariance: '_LowRankUpdate') -> None:
-        """Marginalise u at ``slot`` out of q(u) exactly: update α, queue the changes of P and C
-        (:meth:`_free_slot` then clears the slot)."""
-        column = projection.column(slot)
-        a = column / column[:, slot:slot + 1]
-        self._alpha -= self._alpha[:, slot:slot + 1] * a
-        projection.add(column / -column[:, slot:slot + 1], column)
-        c_column = covariance.column(slot)
-        b = c_column - 0.5 * c_column[:, slot:slot + 1] * a
-        covariance.add(-a, b)
-        covariance.add(-b, a)
-
-    def _free_slot(self, slot: int) -> None:
-        for array in (self._projection, self._covariance):
-            array[:, slot, :] = 0.0
-            array[:, :, slot] = 0.0
-        self._alpha[:, slot] = 0.0
-        self._inducing_noise[:, slot] = 0.0
-        self._inputs[slot] = 0.0
-        self._active[slot] = False
-        self._size -= 1
-        self._changes += 1
+        action = (ABSORBED if removed == added else REPLACED) if removed >= 0 else (
+            ADDED if added >= 0 else ABSORBED)
+        return UpdateResult(True, action, '', self._work.residual.copy())
 
     def refactor(self) -> None:
         """Rebuild P = (K(Z, Z) + D)⁻¹ from a Cholesky factorisation and symmetrise C.
@@ -386,42 +312,228 @@ class SparseOnlineGP:
         return model
 
 
-class _LowRankUpdate:
-    """Pending A_j ← A_j + Σ_t l_t,j r_t,jᵀ for the stacked matrices A (n, m, m), applied in
-    one pass per joint: A_jᵀ += R_jᵀ L_j, one BLAS dgemm of rank t on the (Fortran-ordered)
-    transpose, in place. A rank-3 update in one pass measured 2.2x faster than three dger
-    calls at m = 101 (the whole replacing update, 5-10 % faster); NumPy has no in-place
-    batched low-rank update.
-    """
+def warm_up() -> None:
+    """Compile the update's and the kernel's loops now, or load them from numba's cache
+    (~10 s to compile, ~0.2 s to load), so that no real sample waits for it: a tiny model
+    takes a sample and makes a prediction (every model uses the same argument types)."""
+    model = SparseOnlineGP(Hyperparameters.default(1, 1))
+    model.update(np.zeros(1), np.ones(1))
+    model.predict(np.zeros(1))
 
-    def __init__(self, matrices: np.ndarray):
-        self.matrices = matrices
-        self.left: list = []
-        self.right: list = []
 
-    def add(self, left: np.ndarray, right: np.ndarray) -> None:
-        """Queue l rᵀ per joint, l and r of shape (n, m)."""
-        self.left.append(left)
-        self.right.append(right)
+class _Workspace(NamedTuple):
+    """Buffers of :func:`_absorb`, for n joints and m slots; ``left`` and ``right`` hold the
+    pending rank-one changes l rᵀ, of P in rows 0-1 and of C in rows 2-4."""
 
-    def column(self, i: int) -> np.ndarray:
-        """Column i of every updated A_j, (n, m), as if the queue were applied."""
-        result = self.matrices[:, :, i].copy()
-        for left, right in zip(self.left, self.right):
-            result += left * right[:, i:i + 1]
-        return result
+    cross: CrossWorkspace
+    products: np.ndarray    # [P k; C k; μ] per joint (n, 2 m + 1)
+    gain: np.ndarray        # (n, m)
+    left: np.ndarray        # (5, n, m)
+    right: np.ndarray       # (5, n, m)
+    column: np.ndarray      # (n, m)
+    residual: np.ndarray    # (n,)
 
-    def diagonal(self) -> np.ndarray:
-        """Diagonal of every updated A_j, (n, m), as if the queue were applied."""
-        result = np.diagonal(self.matrices, axis1=1, axis2=2).copy()
-        for left, right in zip(self.left, self.right):
-            result += left * right
-        return result
+    @classmethod
+    def allocate(cls, n: int, d: int, m: int) -> '_Workspace':
+        return cls(CrossWorkspace(np.empty((m, d)), np.empty((m, n)), np.empty((n, m))),
+                   np.empty((n, 2 * m + 1)), np.empty((n, m)), np.zeros((5, n, m)),
+                   np.zeros((5, n, m)), np.empty((n, m)), np.empty(n))
 
-    def apply(self) -> None:
-        if not self.left:
-            return
-        left, right = np.stack(self.left, axis=1), np.stack(self.right, axis=1)   # (n, t, m)
-        for j in range(self.matrices.shape[0]):
-            blas.dgemm(1.0, right[j].T, left[j].T, beta=1.0, c=self.matrices[j].T, trans_b=1,
-                       overwrite_c=1)
+
+#: Rows of the pending changes in :class:`_Workspace`.
+_PROJECTION_ROWS, _COVARIANCE_ROWS = 0, 2
+
+
+@numba.njit(cache=True)
+def _absorb(x, y, k, inputs, active, stack, inducing_noise, size, signal, noise, capacity,
+            novelty_threshold, forgetting_rate, jitter, min_pivot, work):
+    """Absorb the sample (x, y), k = k(Z, x) (the module docstring's add, Kalman step with
+    forgetting, and removal); returns the slots (added, removed), -1 for none; the residual
+    is work.residual."""
+    n, m = inducing_noise.shape
+    products, gain, residual = work.products, work.gain, work.residual
+    for j in range(n):
+        np.dot(stack[j], k[j], products[j])
+    h, ck = products[:, :m], products[:, m:2 * m]
+    variance = np.empty(n)
+    unexplained = np.empty(n)
+    novelty = 0.0
+    for j in range(n):
+        residual[j] = y[j] - products[j, 2 * m]
+        variance[j] = min(max(signal[j] + _dot(k[j], ck[j]), 0.0), signal[j])      # σ²(x)
+        unexplained[j] = max(signal[j] - _dot(k[j], h[j]), 0.0)                     # γ
+        novelty = max(novelty, unexplained[j] / signal[j])
+    pending_p, pending_c = 0, 0
+    added = -1
+    if size == 0 or novelty > novelty_threshold:
+        added = _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active,
+                           inducing_noise, work)
+        pending_p += 1
+        size += 1
+    for j in range(n):
+        alpha = stack[j, 2 * m]
+        for i in range(m):
+            gain[j, i] = ck[j, i] + h[j, i]                                          # v = P S P k
+        along = max(_dot(k[j], gain[j]), _TINY * signal[j])                         # q = hᵀ S h
+        prior = _dot(k[j], h[j])                                                    # hᵀ (K + D) h
+        inflation = min(forgetting_rate, max(prior - along, 0.0) / along)            # δ
+        innovation = noise[j] + variance[j] + inflation * along                       # s
+        scale = 1.0 + inflation
+        step = residual[j] / innovation
+        shrink = inflation / (along * scale * scale) - 1.0 / innovation
+        row = _COVARIANCE_ROWS
+        for i in range(m):
+            v = gain[j, i] * scale                                                    # (1 + δ) v
+            alpha[i] += v * step
+            work.left[row, j, i] = v * shrink
+            work.right[row, j, i] = v
+    pending_c += 1
+    removed = -1
+    if size > capacity:
+        removed = _least_useful(stack, active, signal, work, pending_p)
+        _remove_point(removed, stack, work, pending_p, pending_c)
+        pending_p += 1
+        pending_c += 2
+    _apply(stack, 0, work.left[:pending_p], work.right[:pending_p])
+    _apply(stack, m, work.left[_COVARIANCE_ROWS:_COVARIANCE_ROWS + pending_c],
+           work.right[_COVARIANCE_ROWS:_COVARIANCE_ROWS + pending_c])
+    if removed >= 0:
+        _free_slot(removed, inputs, active, stack, inducing_noise)
+    return added, removed
+
+
+@numba.njit(cache=True)
+def _dot(a, b):
+    """aᵀb for 1-D a, b of any strides."""
+    total = 0.0
+    for i in range(a.shape[0]):
+        total += a[i] * b[i]
+    return total
+
+
+@numba.njit(cache=True)
+def _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active, inducing_noise,
+               work):
+    """Make x an inducing input in the first free slot: queue P's Schur-complement border
+    (pending row 0), keep α and C (their new entries are zero), and turn k and h into the
+    covariances with and the projection on the grown set. Returns the slot."""
+    n, m = k.shape
+    slot = 0
+    while active[slot]:
+        slot += 1
+    for j in range(n):
+        pivot = max(unexplained[j], min_pivot * signal[j]) + jitter * signal[j]
+        share = unexplained[j] / pivot
+        for i in range(m):
+            border = -1.0 if i == slot else h[j, i]
+            work.left[_PROJECTION_ROWS, j, i] = border / pivot
+            work.right[_PROJECTION_ROWS, j, i] = border
+            h[j, i] -= border * share
+        k[j, slot] = signal[j]
+        inducing_noise[j, slot] = pivot - unexplained[j]
+    inputs[slot] = x
+    active[slot] = True
+    return slot
+
+
+@numba.njit(cache=True)
+def _pending_column(stack, offset, left, right, slot, out):
+    """Column ``slot`` of every A_j = stack[j, offset:offset + m] + Σ_t l_t,j r_t,jᵀ, read as
+    row ``slot`` (contiguous; A_j and every pending l rᵀ are symmetric)."""
+    n, m = out.shape
+    for j in range(n):
+        for i in range(m):
+            out[j, i] = stack[j, offset + slot, i]
+        for t in range(left.shape[0]):
+            weight = left[t, j, slot]
+            for i in range(m):
+                out[j, i] += weight * right[t, j, i]
+
+
+@numba.njit(cache=True)
+def _least_useful(stack, active, signal, work, pending_p):
+    """Active slot with the smallest score max_j |α_j,i| / (P_j,ii σ_f,j), P with its pending
+    changes."""
+    n, m = work.gain.shape
+    left, right = work.left[:pending_p], work.right[:pending_p]
+    best, best_score = -1, np.inf
+    for i in range(m):
+        if not active[i]:
+            continue
+        score = 0.0
+        for j in range(n):
+            diagonal = stack[j, i, i]
+            for t in range(pending_p):
+                diagonal += left[t, j, i] * right[t, j, i]
+            score = max(score, abs(stack[j, 2 * m, i]) / (diagonal * np.sqrt(signal[j])))
+        if score < best_score:
+            best, best_score = i, score
+    return best
+
+
+@numba.njit(cache=True)
+def _remove_point(slot, stack, work, pending_p, pending_c):
+    """Marginalise u at ``slot`` out of q(u) exactly: update α, queue the changes of P (one
+    row) and C (two rows); :func:`_free_slot` then clears the slot."""
+    n, m = work.gain.shape
+    column = work.column
+    _pending_column(stack, 0, work.left[:pending_p], work.right[:pending_p], slot, column)
+    a = work.gain                       # v is no longer needed: a = P e_i / P_ii
+    row = pending_p
+    for j in range(n):
+        pivot = column[j, slot]
+        alpha_slot = stack[j, 2 * m, slot]
+        for i in range(m):
+            a[j, i] = column[j, i] / pivot
+            stack[j, 2 * m, i] -= alpha_slot * a[j, i]
+            work.left[row, j, i] = column[j, i] / -pivot
+            work.right[row, j, i] = column[j, i]
+    first = _COVARIANCE_ROWS + pending_c
+    _pending_column(stack, m, work.left[_COVARIANCE_ROWS:first],
+                    work.right[_COVARIANCE_ROWS:first], slot, column)
+    for j in range(n):
+        half = 0.5 * column[j, slot]
+        for i in range(m):
+            b = column[j, i] - half * a[j, i]
+            work.left[first, j, i] = -a[j, i]
+            work.right[first, j, i] = b
+            work.left[first + 1, j, i] = -b
+            work.right[first + 1, j, i] = a[j, i]
+
+
+@numba.njit(cache=True)
+def _apply(stack, offset, left, right):
+    """stack[j, offset:offset + m] += Σ_t l_t,j r_t,jᵀ for 0 to 3 terms t, in one pass over each
+    row."""
+    terms, n, m = left.shape
+    if terms == 0:
+        return
+    for j in range(n):
+        first, second, third = right[0, j], right[min(1, terms - 1), j], right[terms - 1, j]
+        for i in range(m):
+            target = stack[j, offset + i]
+            a = left[0, j, i]
+            if terms == 1:
+                for c in range(m):
+                    target[c] += a * first[c]
+            elif terms == 2:
+                b = left[1, j, i]
+                for c in range(m):
+                    target[c] += a * first[c] + b * second[c]
+            else:
+                b, d = left[1, j, i], left[2, j, i]
+                for c in range(m):
+                    target[c] += a * first[c] + b * second[c] + d * third[c]
+
+
+@numba.njit(cache=True)
+def _free_slot(slot, inputs, active, stack, inducing_noise):
+    n, m = inducing_noise.shape
+    for j in range(n):
+        stack[j, slot, :] = 0.0
+        stack[j, m + slot, :] = 0.0
+        stack[j, :2 * m, slot] = 0.0
+        stack[j, 2 * m, slot] = 0.0
+        inducing_noise[j, slot] = 0.0
+    inputs[slot] = 0.0
+    active[slot] = False
