@@ -156,7 +156,7 @@ class SparseOnlineGP:
         self._stack_views()
         self._inducing_noise = np.zeros((n, slots))        # D, zero on free slots
         self._changes = 0                                   # since the last re-factorisation
-        self._work = _Workspace.allocate(n, d, slots)
+        self._work = _Workspace.allocate(self.kernel.workspace(slots), n, slots)
 
     def _stack_views(self) -> None:
         slots = self._slots
@@ -334,9 +334,8 @@ class _Workspace(NamedTuple):
     residual: np.ndarray    # (n,)
 
     @classmethod
-    def allocate(cls, n: int, d: int, m: int) -> '_Workspace':
-        return cls(CrossWorkspace(np.empty((m, d)), np.empty((m, n)), np.empty((n, m))),
-                   np.empty((n, 2 * m + 1)), np.empty((n, m)), np.zeros((5, n, m)),
+    def allocate(cls, cross: CrossWorkspace, n: int, m: int) -> '_Workspace':
+        return cls(cross, np.empty((n, 2 * m + 1)), np.empty((n, m)), np.zeros((5, n, m)),
                    np.zeros((5, n, m)), np.empty((n, m)), np.empty(n))
 
 
