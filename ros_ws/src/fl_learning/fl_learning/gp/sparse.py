@@ -72,7 +72,7 @@ of them, whose overhead cost more than the arithmetic (p50 ~330 µs at M = 100).
 therefore one function compiled by numba (:func:`_absorb` and its parts, cached on disk): the
 rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected and applied
 at the end in one pass over each matrix; the removal reads the columns it needs through the
-pending changes.
+pending changes. The compiled part allocates nothing.
 """
 
 from dataclasses import dataclass
@@ -331,12 +331,14 @@ class _Workspace(NamedTuple):
     left: np.ndarray        # (5, n, m)
     right: np.ndarray       # (5, n, m)
     column: np.ndarray      # (n, m)
-    residual: np.ndarray    # (n,)
+    residual: np.ndarray    # y - μ(x) (n,)
+    variance: np.ndarray    # σ²(x) (n,)
+    unexplained: np.ndarray  # γ (n,)
 
     @classmethod
     def allocate(cls, cross: CrossWorkspace, n: int, m: int) -> '_Workspace':
         return cls(cross, np.empty((n, 2 * m + 1)), np.empty((n, m)), np.zeros((5, n, m)),
-                   np.zeros((5, n, m)), np.empty((n, m)), np.empty(n))
+                   np.zeros((5, n, m)), np.empty((n, m)), np.empty(n), np.empty(n), np.empty(n))
 
 
 #: Rows of the pending changes in :class:`_Workspace`.
@@ -351,11 +353,10 @@ def _absorb(x, y, k, inputs, active, stack, inducing_noise, size, signal, noise,
     is work.residual."""
     n, m = inducing_noise.shape
     products, gain, residual = work.products, work.gain, work.residual
+    variance, unexplained = work.variance, work.unexplained
     for j in range(n):
         np.dot(stack[j], k[j], products[j])
     h, ck = products[:, :m], products[:, m:2 * m]
-    variance = np.empty(n)
-    unexplained = np.empty(n)
     novelty = 0.0
     for j in range(n):
         residual[j] = y[j] - products[j, 2 * m]
@@ -380,12 +381,11 @@ def _absorb(x, y, k, inputs, active, stack, inducing_noise, size, signal, noise,
         scale = 1.0 + inflation
         step = residual[j] / innovation
         shrink = inflation / (along * scale * scale) - 1.0 / innovation
-        row = _COVARIANCE_ROWS
         for i in range(m):
             v = gain[j, i] * scale                                                    # (1 + δ) v
             alpha[i] += v * step
-            work.left[row, j, i] = v * shrink
-            work.right[row, j, i] = v
+            work.left[_COVARIANCE_ROWS, j, i] = v * shrink
+            work.right[_COVARIANCE_ROWS, j, i] = v
     pending_c += 1
     removed = -1
     if size > capacity:
@@ -527,6 +527,7 @@ def _apply(stack, offset, left, right):
 
 @numba.njit(cache=True)
 def _free_slot(slot, inputs, active, stack, inducing_noise):
+    """Zero the slot's rows and columns of P and C, its α, D and z, and mark it free."""
     n, m = inducing_noise.shape
     for j in range(n):
         stack[j, slot, :] = 0.0
