@@ -56,3 +56,15 @@ def test_starts_declares_parameters_and_stops_on_sigint(package, executable, pro
     code = process.stop(timeout=2.0, sig=signal.SIGINT)
     assert time.monotonic() - started < 2.0, process.log()
     assert code == 0, process.log()
+
+
+@pytest.mark.ros
+def test_a_process_that_does_not_stop_writes_its_stacks_before_it_is_killed(processes, ros_node):
+    """stop() escalates: after its timeout the process dumps every thread's stack into its
+    log (SIGUSR1, faulthandler), then it is killed. Signal 0 asks nothing, so it never stops."""
+    process = processes('fl_learning', 'dataset')
+    list_parameters(ros_node, 'dataset')
+    code = process.stop(timeout=0.5, sig=0)
+    assert code == -signal.SIGKILL
+    log = process.log()
+    assert 'Current thread' in log and 'node_runtime.py' in log, log[-2000:]

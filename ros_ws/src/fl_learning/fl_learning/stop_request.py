@@ -8,17 +8,27 @@ and a recorder interrupted in the middle of a write can leave a chunk that does 
 counts. The first asks the process to stop after the callback it is in, once it has served what
 already arrived (:meth:`fl_learning.event_loop.EventLoop.drain`); a second, to stop at once.
 The count belongs to the process, as signals do.
+
+A process that does not stop is killed by its supervisor; before that, SIGUSR1 makes it write
+every thread's stack to stderr (:data:`STACK_DUMP_SIGNAL`, Python's faulthandler), so its log
+says where it was stuck.
 """
 
+import faulthandler
 import signal
+
+#: The signal on which an installed process writes every thread's stack to stderr.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 _signals = 0
 
 
 def install() -> None:
-    """Count SIGINT and SIGTERM from now on (call from the main thread)."""
+    """Count SIGINT and SIGTERM from now on, and dump the stacks on SIGUSR1 (call from the
+    main thread)."""
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, _count)
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
 
 
 def _count(number, frame) -> None:

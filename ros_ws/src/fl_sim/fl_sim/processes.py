@@ -14,6 +14,11 @@ from typing import Dict, List, Optional, Sequence
 
 from ament_index_python.packages import get_package_prefix
 
+from fl_learning.stop_request import STACK_DUMP_SIGNAL
+
+#: s a process that did not stop gets to write its stacks before it is killed.
+STACK_DUMP_WAIT = 1.0
+
 
 def executable_path(package: str, executable: str) -> Path:
     """Path ``ros2 run <package> <executable>`` would run: ``<prefix>/lib/<package>/<exe>``."""
@@ -103,7 +108,9 @@ class NodeProcess:
         return sum(_cpu_seconds(pid) for pid in [self.popen.pid, *child_pids(self.popen.pid)])
 
     def stop(self, timeout: float = 5.0, sig: int = signal.SIGINT) -> Optional[int]:
-        """Send ``sig`` and wait; escalate to SIGKILL after ``timeout``. Returns the exit code."""
+        """Send ``sig`` and wait; after ``timeout``, have the process write its threads' stacks
+        to its log (:data:`fl_learning.stop_request.STACK_DUMP_SIGNAL`), then SIGKILL it.
+        Returns the exit code."""
         if self.popen is None:
             return None
         if self.popen.poll() is None:
@@ -111,6 +118,11 @@ class NodeProcess:
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
+                self.popen.send_signal(STACK_DUMP_SIGNAL)
+                try:
+                    self.popen.wait(STACK_DUMP_WAIT)
+                except subprocess.TimeoutExpired:
+                    pass
                 self.popen.kill()
                 self.popen.wait()
         return self.popen.returncode
