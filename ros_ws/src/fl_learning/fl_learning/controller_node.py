@@ -286,7 +286,8 @@ class ControllerNode(Node):
 
     def destroy_node(self) -> None:
         if isinstance(self.fit_executor, ProcessPoolExecutor):
-            stop_fit_process_pool(self.fit_executor)
+            if stop_fit_process_pool(self.fit_executor):
+                self.get_logger().warning('the fit worker ignored SIGTERM for 1 s; killed')
         elif self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         super().destroy_node()

@@ -115,12 +115,22 @@ def fit_process_pool() -> ProcessPoolExecutor:
                                initializer=_die_with_parent)
 
 
-def stop_fit_process_pool(pool: ProcessPoolExecutor) -> None:
-    """Stop now, a fit in progress included (``shutdown`` alone waits for it at exit)."""
+def stop_fit_process_pool(pool: ProcessPoolExecutor, timeout: float = 1.0) -> int:
+    """Stop now, a fit in progress included (``shutdown`` alone waits for it at exit). A worker
+    still alive ``timeout`` s after SIGTERM is killed: the pool's manager thread, which the
+    interpreter joins at exit, ends only once every worker has. Returns how many were killed."""
     terminate = getattr(pool, 'terminate_workers', None)   # Python >= 3.14
     workers = list((getattr(pool, '_processes', None) or {}).values())   # before shutdown clears it
     if terminate is not None:
         terminate()
     for worker in workers:
         worker.terminate()
+    killed = 0
+    for worker in workers:
+        worker.join(timeout)
+        if worker.is_alive():
+            worker.kill()
+            worker.join()
+            killed += 1
     pool.shutdown(wait=False, cancel_futures=True)
+    return killed

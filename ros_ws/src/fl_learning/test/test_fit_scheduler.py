@@ -117,3 +117,19 @@ def test_stopping_the_process_pool_does_not_wait_for_a_running_fit():
     started = time.monotonic()
     subprocess.run([sys.executable, '-c', code], check=True, timeout=120)
     assert time.monotonic() - started < 60.0   # the job alone would take 600 s
+
+
+def test_a_fit_worker_that_ignores_sigterm_is_killed_and_counted():
+    """The interpreter joins the pool's manager thread at exit, and it ends only with its
+    workers: one that survives SIGTERM would hold the process until its supervisor kills it."""
+    code = ('import signal, sys, time\n'
+            'from fl_learning.fit_scheduler import fit_process_pool, stop_fit_process_pool\n'
+            'if __name__ == "__main__":\n'
+            '    pool = fit_process_pool()\n'
+            '    pool.submit(signal.signal, signal.SIGTERM, signal.SIG_IGN).result()\n'
+            '    pool.submit(time.sleep, 600); time.sleep(0.5)\n'
+            '    sys.exit(10 + stop_fit_process_pool(pool, timeout=0.5))\n')
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, '-c', code], timeout=120)
+    assert result.returncode == 11
+    assert time.monotonic() - started < 60.0
