@@ -287,7 +287,7 @@ class ControllerNode(Node):
     def destroy_node(self) -> None:
         if isinstance(self.fit_executor, ProcessPoolExecutor):
             if stop_fit_process_pool(self.fit_executor):
-                self.get_logger().warning('the fit worker ignored SIGTERM for 1 s; killed')
+                self.get_logger().warning('the fit worker was still alive 1 s after SIGTERM; killed')
         elif self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)
         super().destroy_node()
