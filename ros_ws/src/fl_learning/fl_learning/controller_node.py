@@ -17,7 +17,7 @@ to ``save_path``). ``model_file`` loads a saved model at start.
 
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from typing import Dict, Optional, Tuple
 
 import numpy as np
@@ -30,7 +30,7 @@ from std_srvs.srv import SetBool, Trigger
 from fl_learning import qos, topics
 from fl_learning.controller import LearningSettings, build_controller
 from fl_learning.conversions import time_msg, to_field
-from fl_learning.fit_scheduler import fit_process_pool, stop_fit_process_pool
+from fl_learning.fit_worker import FitWorker
 from fl_learning.gp import OnlineLearner
 from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
@@ -76,7 +76,7 @@ class ControllerNode(Node):
                 raise ConfigurationError(f'model_file has {learner.n_joints} joints, the robot '
                                          f'{self.model.n}')
         if settings.gp != 'none':
-            self.fit_executor = fit_process_pool() if worker == 'process' else ThreadPoolExecutor(1)
+            self.fit_executor = FitWorker() if worker == 'process' else ThreadPoolExecutor(1)
         lockstep = self.mode == 'lockstep'
         try:
             self.core = build_controller(self.model, settings, self.fit_executor,
@@ -285,8 +285,8 @@ class ControllerNode(Node):
             self.watchdog.check()
 
     def destroy_node(self) -> None:
-        if isinstance(self.fit_executor, ProcessPoolExecutor):
-            if stop_fit_process_pool(self.fit_executor):
+        if isinstance(self.fit_executor, FitWorker):
+            if self.fit_executor.stop():
                 self.get_logger().warning('the fit worker was still alive 1 s after SIGTERM; killed')
         elif self.fit_executor is not None:
             self.fit_executor.shutdown(wait=False, cancel_futures=True)

@@ -20,11 +20,7 @@ the fit that follows a detected change of the dynamics (:class:`~fl_learning.gp.
 counted, and started again at the next poll.
 """
 
-import ctypes
-import multiprocessing
-import signal
-import sys
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future
 from typing import Optional
 
 from fl_learning.gp import FitOutcome, OnlineLearner, solve_fit
@@ -98,39 +94,3 @@ class FitScheduler:
         learner.apply_fit(outcome)
         return True
 
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """Worker initializer: on Linux, get SIGTERM when the controller process ends, however it
-    ends (a fit in progress would otherwise keep an orphan computing for seconds)."""
-    if sys.platform.startswith('linux'):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
-def fit_process_pool() -> ProcessPoolExecutor:
-    """One spawned worker process for fits: the controller's loop keeps its CPU and its GIL."""
-    return ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'),
-                               initializer=_die_with_parent)
-
-
-def stop_fit_process_pool(pool: ProcessPoolExecutor, timeout: float = 1.0) -> int:
-    """Stop now, a fit in progress included (``shutdown`` alone waits for it at exit). A worker
-    still alive ``timeout`` s after SIGTERM is killed: the pool's manager thread, which the
-    interpreter joins at exit, ends only once every worker has. Returns how many were killed."""
-    terminate = getattr(pool, 'terminate_workers', None)   # Python >= 3.14
-    workers = list((getattr(pool, '_processes', None) or {}).values())   # before shutdown clears it
-    if terminate is not None:
-        terminate()
-    for worker in workers:
-        worker.terminate()
-    killed = 0
-    for worker in workers:
-        worker.join(timeout)
-        if worker.is_alive():
-            worker.kill()
-            worker.join()
-            killed += 1
-    pool.shutdown(wait=False, cancel_futures=True)
-    return killed

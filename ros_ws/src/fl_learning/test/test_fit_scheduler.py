@@ -1,15 +1,13 @@
 """Deterministic fit schedule (fl_learning.fit_scheduler): results take effect at a fixed sample
 count whether the fit runs synchronously, in a thread or in a worker process."""
 
-import subprocess
-import sys
-import time
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
 
-from fl_learning.fit_scheduler import FitScheduler, fit_process_pool
+from fl_learning.fit_scheduler import FitScheduler
+from fl_learning.fit_worker import FitWorker
 from fl_learning.gp import LearnerConfig, OnlineLearner, SparseConfig
 
 SAMPLES = 120
@@ -38,7 +36,7 @@ def schedule(executor):
     return applied, learner.predict_batch(x[:10])
 
 
-@pytest.mark.parametrize('make', [lambda: ThreadPoolExecutor(1), fit_process_pool])
+@pytest.mark.parametrize('make', [lambda: ThreadPoolExecutor(1), FitWorker])
 def test_a_fit_takes_effect_at_the_same_sample_and_gives_the_same_model_in_any_executor(make):
     reference_applied, reference = schedule(None)
     assert reference_applied == [40 + APPLY_DELAY]
@@ -107,29 +105,3 @@ def test_a_detected_change_is_fitted_beyond_max_fits():
     assert learner.counters.changes == 1
     assert scheduler.started == 1 and learner.counters.fits == 2
 
-
-def test_stopping_the_process_pool_does_not_wait_for_a_running_fit():
-    code = ('import time\n'
-            'from fl_learning.fit_scheduler import fit_process_pool, stop_fit_process_pool\n'
-            'if __name__ == "__main__":\n'
-            '    pool = fit_process_pool(); pool.submit(time.sleep, 600); time.sleep(1.0)\n'
-            '    stop_fit_process_pool(pool)\n')
-    started = time.monotonic()
-    subprocess.run([sys.executable, '-c', code], check=True, timeout=120)
-    assert time.monotonic() - started < 60.0   # the job alone would take 600 s
-
-
-def test_a_fit_worker_that_ignores_sigterm_is_killed_and_counted():
-    """The interpreter joins the pool's manager thread at exit, and it ends only with its
-    workers: one that survives SIGTERM would hold the process until its supervisor kills it."""
-    code = ('import signal, sys, time\n'
-            'from fl_learning.fit_scheduler import fit_process_pool, stop_fit_process_pool\n'
-            'if __name__ == "__main__":\n'
-            '    pool = fit_process_pool()\n'
-            '    pool.submit(signal.signal, signal.SIGTERM, signal.SIG_IGN).result()\n'
-            '    pool.submit(time.sleep, 600); time.sleep(0.5)\n'
-            '    sys.exit(10 + stop_fit_process_pool(pool, timeout=0.5))\n')
-    started = time.monotonic()
-    result = subprocess.run([sys.executable, '-c', code], timeout=120)
-    assert result.returncode == 11
-    assert time.monotonic() - started < 60.0
