@@ -88,7 +88,9 @@ class FitWorker(Executor):
             return future
 
     def _carry(self) -> None:
-        """Thread: send each call, wait for its result, set its future."""
+        """Thread: send each call, wait for its result, set its future. Starting, reaping and
+        stopping the worker all happen under ``_lock``: two threads reaping one process race,
+        and the loser would take a dead worker for a live one."""
         while (call := self._calls.get()) is not None:
             future, fn, args, kwargs = call
             if not future.set_running_or_notify_cancel():
@@ -105,7 +107,8 @@ class FitWorker(Executor):
                 connection.send((fn, args, kwargs))
                 ok, value = connection.recv()
             except (EOFError, OSError) as error:
-                process.join(1.0)
+                with self._lock:
+                    process.join(1.0)
                 future.set_exception(WorkerDied(
                     f'the fit worker ended (exit code {process.exitcode}) before it returned: '
                     f'{error!r}'))
@@ -128,12 +131,12 @@ class FitWorker(Executor):
             self._stopped = True
             self._calls.put(None)
             process = self._process
-        process.terminate()
-        process.join(timeout)
-        killed = process.is_alive()
-        if killed:
-            process.kill()
-            process.join()
+            process.terminate()
+            process.join(timeout)
+            killed = process.is_alive()
+            if killed:
+                process.kill()
+                process.join()
         return killed
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
