@@ -28,7 +28,7 @@ import numpy as np
 
 from fl_learning.feedback_linearization import FLTorque, fl_torque
 from fl_learning.fit_scheduler import FitScheduler
-from fl_learning.gp import LearnerConfig, OnlineLearner
+from fl_learning.gp import LearnerConfig, OnlineLearner, SparseConfig
 from fl_learning.robot_model import RobotModel
 
 
@@ -46,7 +46,7 @@ class Compensator(Protocol):
 
 
 TARGET_RMS_SAMPLES = LearnerConfig().residual_time_constant  # averaging of target_rms
-SPARSE_CAPACITY = 200   # the controller's sparse GP size (LearningSettings)
+SPARSE_CAPACITY = 300   # the controller's sparse GP size (LearningSettings)
 
 
 @dataclass(frozen=True)
@@ -198,18 +198,24 @@ class LearningSettings:
     dataset node's ``sample_window``).
 
     Times are in seconds of sim time and converted to sample counts with ``rate`` / ``stride``.
-    A sparse capacity of 200 and a 2 s fit delay were chosen on the paper's task (20 s in-process runs, last
-    5 s, worst moving joint's RMS error against nominal FL): 0.73 with the model default of 100
-    points and a 5 s delay, 0.69 with 200 points, 0.25 with a 2 s delay, 0.23 with both; a
-    shorter stride, other acceleration scales and more fits were worse. The velocity features'
-    width was chosen with ``scripts/fl_study`` on arms (seeds) 0-3 and checked on 4-7 (median
-    over the arms of that ratio, 20 s runs): off 0.50 / 0.87 (held out); w = 0.02, 0.05, 0.1,
-    0.2, 0.3 rad/s: 0.40, 0.47, 0.14, 0.39, 0.47; w = 0.1 on the held-out arms 0.11, better than
-    off on each of the eight arms.
+    Chosen on the paper's task with ``scripts/fl_study`` (20 s in-process runs on eight
+    perturbed arms; the last 5 s's RMS error of the worst moving joint against nominal FL; the
+    README's *Across arms* compares these defaults with the earlier ones, gp-previous):
+
+    * the sparse GP's size: a novelty threshold of 1e-3 and room for 300 points. The module's
+      1e-2 kept about 150 points on this task, and its compensation error was
+      several times the exact GP's. Lowering it did more than any other setting tried:
+      forgetting rates from 1e-4 to 3e-3, strides of 4 to 20, and 400 points;
+    * a 2 s delay from a fit's start to its use (5 s was worse), and a stride of 4 (shorter was
+      worse);
+    * the velocity features' width w = 0.1 rad/s, chosen on arms 0-3 and checked on 4-7 among
+      0.02-0.3 rad/s.
     """
 
     gp: str = 'sparse'               # sparse (bounded cost) | exact (the paper's GP) | none
     capacity: int = 0                # most GP points (0: SPARSE_CAPACITY, or the exact GP's default)
+    forgetting_rate: float = SparseConfig.forgetting_rate      # δ of the sparse GP [1 / sample]
+    novelty_threshold: float = 1e-3  # the sparse GP adds x when max_j γ_j / σ_f,j² exceeds it
     sample_delay: int = 2            # d [steps]
     stride: int = 4                  # learn from every stride-th sample
     rate: float = 1000.0             # plant steps per sim second [Hz]
@@ -230,7 +236,9 @@ class LearningSettings:
 
     def learner_config(self) -> LearnerConfig:
         defaults = LearnerConfig()
-        sparse = dataclasses.replace(defaults.sparse, capacity=self.capacity or SPARSE_CAPACITY)
+        sparse = dataclasses.replace(defaults.sparse, capacity=self.capacity or SPARSE_CAPACITY,
+                                     forgetting_rate=self.forgetting_rate,
+                                     novelty_threshold=self.novelty_threshold)
         exact = defaults.exact
         if self.capacity:
             exact = dataclasses.replace(exact, capacity=self.capacity)

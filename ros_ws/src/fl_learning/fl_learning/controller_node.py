@@ -28,7 +28,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 
 from fl_learning import qos, topics
-from fl_learning.controller import LearningSettings, build_controller
+from fl_learning.controller import SPARSE_CAPACITY, LearningSettings, build_controller
 from fl_learning.conversions import time_msg, to_field
 from fl_learning.fit_worker import FitWorker
 from fl_learning.gp import OnlineLearner
@@ -119,8 +119,14 @@ class ControllerNode(Node):
         return LearningSettings(
             gp=declare(self, 'gp', d.gp, "compensation model: sparse (bounded cost), exact (the "
                        "paper's GP) or none (nominal FL)", choices=('sparse', 'exact', 'none')),
-            capacity=declare(self, 'capacity', d.capacity, 'most points the GP keeps (0: 200 '
-                             "for sparse, the exact GP's default)", (0, 100000)),
+            capacity=declare(self, 'capacity', d.capacity, 'most points the GP keeps (0: '
+                             f"{SPARSE_CAPACITY} for sparse, the exact GP's default)", (0, 100000)),
+            forgetting_rate=declare(self, 'forgetting_rate', d.forgetting_rate, "the sparse GP's "
+                                    'directional forgetting δ per sample (0: keep everything)',
+                                    (0.0, 0.5)),
+            novelty_threshold=declare(self, 'novelty_threshold', d.novelty_threshold, 'the '
+                                      'sparse GP adds x as a point when max_j γ_j(x) / σ_f,j² '
+                                      'exceeds this', (0.0, 0.99)),
             sample_delay=declare(self, 'sample_delay', d.sample_delay, 'sample k is absorbed '
                                  'before the command of step k + sample_delay', (1, 1000)),
             stride=declare(self, 'learn_stride', d.stride, 'learn from every n-th sample', (1, 1000)),
