@@ -20,7 +20,7 @@ from fl_learning.gp import (ExactConfig, ExactGP, LearnerConfig, Normalization, 
                             SparseConfig, SparseOnlineGP, fit_hyperparameters)
 from fl_learning.robot_model import RobotModel
 from fl_mpc.reference import SinusoidalReference
-from fl_learning.controller import CompensatedFL
+from fl_learning.controller import CompensatedFL, LearningSettings
 from fl_sim.closed_loop import PdTracking, run_closed_loop
 from fl_sim.description import iiwa7_urdf
 from fl_sim.plant import Plant, PlantConfig
@@ -159,6 +159,22 @@ def _run(quick: bool) -> dict:
           f'active set {model.size}/{model.capacity}')
     hot['last_over_first_p50'] = last['p50_us'] / first['p50_us']
     results['default'] = hot
+
+    # What the controller runs (LearningSettings: more points than the module's default M).
+    controller = LearningSettings().learner_config().sparse
+    model = SparseOnlineGP(hyperparameters, controller)
+    update, predict = timed_stream(model, stream_x, stream_y)
+    figures = {'update': summary_us(update[2000:]), 'predict': summary_us(predict[2000:]),
+               'size': model.size, 'capacity': model.capacity,
+               'novelty_threshold': controller.novelty_threshold}
+    print_table(f"the controller's sparse GP (M = {controller.capacity}, novelty threshold "
+                f'{controller.novelty_threshold:g}), the same stream',
+                ['what', 'p50 µs', 'p99 µs', 'max µs'],
+                [[name, figures[key]['p50_us'], figures[key]['p99_us'], figures[key]['max_us']]
+                 for name, key in (('predict, 7 joints, mean', 'predict'), ('update', 'update'))])
+    print(f'active set {model.size}/{model.capacity}; the controller updates every '
+          f'{LearningSettings().stride} ms')
+    results['controller'] = figures
 
     # Cost against N: exact (grows) vs sparse at the default M (flat).
     rows, curve = [], []
