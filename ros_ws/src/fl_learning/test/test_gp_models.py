@@ -281,8 +281,10 @@ def test_any_valid_argument_runs_the_one_compiled_update():
     assert model.update(inputs[0].tolist(), np.rint(outputs[0]).astype(int)).accepted
     model.predict(queries[::2, 0].repeat(2)[:4])
     model.predict(np.asfortranarray(queries)[0])
+    model.predict(np.rint(queries[0]).astype(int).tolist())
     assert len(sparse._absorb.signatures) == 1
     assert len(kernel.covariances.signatures) == 1
+    assert len(kernel._weighted_sum.signatures) == 1
 
 
 def test_invalid_configurations_are_refused():

@@ -10,7 +10,9 @@ one small matrix product for all joints. Distances are formed as differences (no
 the square), so a point's covariance with itself is σ_f² to the last bit of exp(log σ_f²).
 
 One input against Z (:func:`covariances`, the 1 kHz path) is compiled by numba: as NumPy calls
-it cost ~14 µs for M = 100, mostly call overhead.
+it cost ~14 µs for M = 100, mostly call overhead. So is the kernel-weighted sum Σ_m k_j(z_m, x)
+w_j,m that a GP's mean is (:meth:`SquaredExponentialARD.weighted_sum`), with the finiteness
+check of x: one call instead of three.
 """
 
 from typing import NamedTuple, Optional
@@ -64,6 +66,13 @@ class SquaredExponentialARD:
                     self._log_signal, work)
         return work.out
 
+    def weighted_sum(self, points: np.ndarray, x: np.ndarray, weights: np.ndarray,
+                     out: np.ndarray, work: 'CrossWorkspace') -> bool:
+        """out_j = Σ_m k_j(z_m, x) w_j,m (a GP mean kᵀα) for x (d,) contiguous, Z (m, d) and
+        weights (n_out, m), in one compiled call; False, and nothing computed, if x is not
+        finite. ``work`` as for :meth:`cross`."""
+        return _weighted_sum(points, x, self._weights_t, self._log_signal, weights, work, out)
+
     def matrix(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Covariance matrices K_j(A, B) of every joint, shape (n_out, len(A), len(B))."""
         a = np.asarray(a, dtype=float)
@@ -103,3 +112,18 @@ def covariances(points: np.ndarray, x: np.ndarray, weights_t: np.ndarray,
     for j in range(out.shape[0]):
         for m in range(out.shape[1]):
             out[j, m] = np.exp(exponents[m, j] + log_signal[j])
+
+
+@numba.njit(cache=True)
+def _weighted_sum(points, x, weights_t, log_signal, weights, work, out):
+    """:meth:`SquaredExponentialARD.weighted_sum`."""
+    for value in x:
+        if not np.isfinite(value):
+            return False
+    covariances(points, x, weights_t, log_signal, work)
+    for j in range(out.shape[0]):
+        total = 0.0
+        for m in range(weights.shape[1]):
+            total += work.out[j, m] * weights[j, m]
+        out[j] = total
+    return True

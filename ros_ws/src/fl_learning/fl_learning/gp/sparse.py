@@ -72,7 +72,9 @@ of them, whose overhead cost more than the arithmetic (p50 ~330 µs at M = 100).
 therefore one function compiled by numba (:func:`_absorb` and its parts, cached on disk): the
 rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected and applied
 at the end in one pass over each matrix; the removal reads the columns it needs through the
-pending changes. The compiled part allocates nothing.
+pending changes. The compiled part allocates nothing. The mean prediction, with its check of
+x, is one compiled call too (:meth:`SquaredExponentialARD.weighted_sum`); a prediction with
+the variance takes its mean from it, so both give the same mean to the last bit.
 """
 
 from dataclasses import dataclass
@@ -207,11 +209,15 @@ class SparseOnlineGP:
         The variance is that of the latent function; add ``noise_variance`` for a new
         observation's.
         """
-        x = check_query(x, self.dim)
-        k = self.kernel.cross(self._inputs, x, work=self._work.cross)
-        mean = np.vecdot(k, self._alpha)
         if not return_variance:
+            x = np.ascontiguousarray(x, dtype=float)
+            mean = np.empty(self.n_out)
+            if x.shape != (self.dim,) or not self.kernel.weighted_sum(
+                    self._inputs, x, self._alpha, mean, self._work.cross):
+                check_query(x, self.dim)    # raises, with the reason
             return mean
+        mean = self.predict(x)
+        k = self.kernel.cross(self._inputs, x, work=self._work.cross)
         ck = np.matmul(self._covariance, k[:, :, None])[:, :, 0]
         return mean, self._variance(np.vecdot(k, ck))
 
