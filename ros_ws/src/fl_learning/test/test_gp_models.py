@@ -269,22 +269,27 @@ def test_a_pickled_model_keeps_learning_bit_for_bit(model_class):
                                   copy.predict_batch(queries, True)[1])
 
 
-def test_any_valid_argument_runs_the_one_compiled_update():
-    """A second numba specialisation would compile for ~10 s inside the 1 kHz loop: strided,
-    integer or list inputs and integer settings must reach the loops converted."""
-    from fl_learning.gp import kernel, sparse
-    hyperparameters, inputs, outputs, queries = problem(9, 3, 4, 30)
-    model = SparseOnlineGP(hyperparameters, SparseConfig(capacity=5, novelty_threshold=0,
-                                                         forgetting_rate=0))
-    for x, y in zip(np.asfortranarray(inputs), np.asfortranarray(outputs)):
-        assert model.update(x[::1], y).accepted
-    assert model.update(inputs[0].tolist(), np.rint(outputs[0]).astype(int)).accepted
-    model.predict(queries[::2, 0].repeat(2)[:4])
-    model.predict(np.asfortranarray(queries)[0])
-    model.predict(np.rint(queries[0]).astype(int).tolist())
-    assert len(sparse._absorb.signatures) == 1
-    assert len(kernel.covariances.signatures) == 1
-    assert len(kernel._weighted_sum.signatures) == 1
+def test_after_warm_up_no_argument_compiles_another_specialisation():
+    """A new numba specialisation would compile for ~10 s inside the 1 kHz loop: strided,
+    integer or list inputs and integer settings must reach the loops converted, for one output
+    and for several."""
+    from fl_learning.gp import kernel, sparse, warm_up
+    warm_up()
+    compiled = [len(f.signatures) for f in (sparse._absorb, kernel.covariances,
+                                            kernel._weighted_sum)]
+    for n_out in (1, 3):
+        hyperparameters, inputs, outputs, queries = problem(9, n_out, 4, 30)
+        model = SparseOnlineGP(hyperparameters, SparseConfig(capacity=5, novelty_threshold=0,
+                                                             forgetting_rate=0))
+        for x, y in zip(np.asfortranarray(inputs), np.asfortranarray(outputs)):
+            assert model.update(x[::1], y).accepted
+        assert model.update(inputs[0].tolist(), np.rint(outputs[0]).astype(int)).accepted
+        model.predict(queries[::2, 0].repeat(2)[:4])
+        model.predict(np.asfortranarray(queries)[0])
+        model.predict(np.rint(queries[0]).astype(int).tolist())
+    assert [len(f.signatures) for f in (sparse._absorb, kernel.covariances,
+                                        kernel._weighted_sum)] == compiled
+    assert compiled[:2] == [1, 1]
 
 
 def test_invalid_configurations_are_refused():

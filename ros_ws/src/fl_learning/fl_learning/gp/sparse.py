@@ -321,10 +321,12 @@ class SparseOnlineGP:
 def warm_up() -> None:
     """Compile the update's and the kernel's loops now, or load them from numba's cache
     (~10 s to compile, ~0.2 s to load), so that no real sample waits for it: a tiny model
-    takes a sample and makes a prediction (every model uses the same argument types)."""
-    model = SparseOnlineGP(Hyperparameters.default(1, 1))
-    model.update(np.zeros(1), np.ones(1))
-    model.predict(np.zeros(1))
+    takes a sample and makes a prediction. Models of one output and of several use the same
+    argument types but for α's layout (its (1, M) view is contiguous), so both are warmed up."""
+    for n_out in (1, 2):
+        model = SparseOnlineGP(Hyperparameters.default(n_out, 1))
+        model.update(np.zeros(1), np.ones(n_out))
+        model.predict(np.zeros(1))
 
 
 class _Workspace(NamedTuple):
