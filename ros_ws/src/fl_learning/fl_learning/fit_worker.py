@@ -1,10 +1,10 @@
 """The process hyperparameter fits run in: one spawned worker that stops at once when asked.
 
 Not :class:`concurrent.futures.ProcessPoolExecutor`: a manager thread reads that pool's results,
-and the interpreter joins it at exit. A fit's result carries the rebuilt model (MBs at capacity
-200), and the pool's result pipe is also held open by the parent. A worker stopped while it writes
-a result therefore leaves that thread waiting for the rest of the message for ever, and the
-controller never exits. The graph tests caught this.
+and the interpreter joins it at exit. A fit's result carries the rebuilt model (MBs at the
+controller's capacity), and the pool's result pipe is also held open by the parent. A worker
+stopped while it writes a result therefore leaves that thread waiting for the rest of the
+message for ever, and the controller never exits. The graph tests caught this.
 
 Here a daemon thread carries each call to the worker and its result back over a socket pair that
 only the worker holds the other end of. A dead worker is an end of file for the thread, never a
