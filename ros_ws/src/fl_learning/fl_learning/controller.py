@@ -203,8 +203,8 @@ class LearningSettings:
     README's *Across arms* compares these defaults with the earlier ones, gp-previous):
 
     * the sparse GP's size: a novelty threshold of 1e-3 and room for 300 points. The module's
-      1e-2 kept about 150 points on this task, and its compensation error was
-      several times the exact GP's. Lowering it did more than any other setting tried:
+      1e-2 stopped adding points well short of 200 on this task, and its compensation error
+      was several times the exact GP's. Lowering it did more than any other setting tried:
       forgetting rates from 1e-4 to 3e-3, strides of 4 to 20, and 400 points;
     * a 2 s delay from a fit's start to its use (5 s was worse), and a stride of 4 (shorter was
       worse);

@@ -16,7 +16,7 @@ from ament_index_python.packages import get_package_prefix
 
 from fl_learning.stop_request import STACK_DUMP_SIGNAL
 
-#: s a process that did not stop gets to write its stacks before it is killed.
+#: Seconds a process that did not stop gets to write its stacks before it is killed.
 STACK_DUMP_WAIT = 1.0
 
 

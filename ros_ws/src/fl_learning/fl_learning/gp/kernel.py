@@ -70,7 +70,7 @@ class SquaredExponentialARD:
                      out: np.ndarray, work: 'CrossWorkspace') -> bool:
         """out_j = Σ_m k_j(z_m, x) w_j,m (a GP mean kᵀα) for x (d,) contiguous, Z (m, d) and
         weights (n_out, m), in one compiled call; False, and nothing computed, if x is not
-        finite. ``work`` as for :meth:`cross`."""
+        finite. ``work`` as for :meth:`cross`: ``work.out`` then holds k(Z, x)."""
         return _weighted_sum(points, x, self._weights_t, self._log_signal, weights, work, out)
 
     def matrix(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -217,7 +217,7 @@ class SparseOnlineGP:
                 check_query(x, self.dim)    # raises, with the reason
             return mean
         mean = self.predict(x)
-        k = self.kernel.cross(self._inputs, x, work=self._work.cross)
+        k = self._work.cross.out          # k(Z, x), left there by the mean's weighted sum
         ck = np.matmul(self._covariance, k[:, :, None])[:, :, 0]
         return mean, self._variance(np.vecdot(k, ck))
 
