@@ -228,6 +228,7 @@ class LearningSettings:
     change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
     change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
     velocity_feature_width: float = 0.1  # w of the GP inputs tanh(q̇ / w) [rad/s] (0: off)
+    hand_over: bool = False          # a fit's model catches up before it is used (LearnerConfig)
     sample_window: int = 1           # transitions averaged into one sample (the dataset node's)
 
     def samples(self, seconds: float) -> int:
@@ -248,7 +249,8 @@ class LearningSettings:
                              window=max(2, self.samples(self.fit_window)),
                              change_ratio=self.change_ratio,
                              change_samples=max(2, self.samples(self.change_fit_after)),
-                             velocity_feature_width=self.velocity_feature_width)
+                             velocity_feature_width=self.velocity_feature_width,
+                             hand_over=self.hand_over)
 
 
 def input_scales(model: RobotModel, acceleration_scale: float) -> np.ndarray:

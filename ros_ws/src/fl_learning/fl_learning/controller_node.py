@@ -155,7 +155,10 @@ class ControllerNode(Node):
             velocity_feature_width=declare(self, 'velocity_feature_width',
                                            d.velocity_feature_width, 'w [rad/s] of the GP '
                                            'inputs tanh(q̇_j / w) added to (q, q̇, q̈) for friction '
-                                           '(0: off)', (0.0, 100.0)))
+                                           '(0: off)', (0.0, 100.0)),
+            hand_over=declare(self, 'hand_over', d.hand_over, "a fit's rebuilt model catches up "
+                              'on the samples since its snapshot before it replaces the model in '
+                              'use (false: it replaces it at once and catches up while in use)'))
 
     # -- input ------------------------------------------------------------------------------
 

@@ -212,6 +212,46 @@ def test_learners_fed_the_same_samples_are_bit_identical():
     np.testing.assert_array_equal(learners[0].residual_rms, learners[1].residual_rms)
 
 
+def test_a_handed_over_fit_catches_up_before_it_replaces_the_model():
+    """With ``hand_over``: snapshot after 300 samples, apply 201 samples later; the rebuilt model
+    absorbs the 201 samples it missed, ``catch_up_per_update`` per call, in arrival order, while
+    the current model keeps predicting and learning; it replaces that model once it has caught
+    up (at once when applied at its snapshot), and no fit is due in between."""
+    inputs, outputs = samples(900)
+
+    def run(apply_at, hand_over=True):
+        learner = OnlineLearner(N_JOINTS, SCALES, config(catch_up_per_update=3, hand_over=hand_over))
+        problem, models, lags, due, actions = None, [], [], [], []
+        for step, (x, y) in enumerate(zip(inputs, outputs)):
+            actions.append(learner.absorb(x, y).action)
+            if learner.fit_due:
+                problem = learner.fit_problem()
+            if step == apply_at:
+                learner.apply_fit(solve_fit(problem))
+            models.append(learner.model)
+            lags.append(learner.candidate_lag)
+            due.append(learner.fit_due)
+        return learner, models, lags, due, actions
+
+    learner, models, lags, due, actions = run(apply_at=500)
+    # 2 samples gained per call: 201 behind, 199, ..., 1, caught up.
+    assert lags[500:502] == [201, 199] and lags[600] == 1 and lags[601:] == [0] * 299
+    assert all(model is models[0] for model in models[:601])     # the old model until then
+    assert all(model is learner.model for model in models[601:]) and learner.model is not models[0]
+    assert learner.counters.fits == 1 and not any(due[300:]) and 'queued' not in actions
+    again, *_ = run(apply_at=500)
+    np.testing.assert_array_equal(learner.predict_batch(inputs), again.predict_batch(inputs))
+    at_once, at_once_models, *_ = run(apply_at=299)
+    assert at_once_models[299] is at_once.model is not at_once_models[298]
+    # The same samples and fit as without the hand-over: nearly the same model in the end.
+    plain, plain_models, *_ = run(apply_at=500, hand_over=False)
+    assert plain_models[500] is plain.model                       # swapped as it was applied
+    np.testing.assert_allclose(learner.predict_batch(inputs), plain.predict_batch(inputs),
+                               atol=0.05 * np.abs(outputs).max())
+    with pytest.raises(ValueError, match='catch_up_per_update'):
+        config(catch_up_per_update=1, hand_over=True)
+
+
 def test_a_change_of_the_dynamics_triggers_a_fit_on_the_samples_since_then():
     """A step in the target after the scheduled fit (a payload): detected within a few samples,
     fitted on what came after it only, and then learnt far better than by online updates alone;

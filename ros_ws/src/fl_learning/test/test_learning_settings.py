@@ -11,6 +11,11 @@ def test_the_sparse_gp_settings_reach_the_learner():
     assert LearningSettings(capacity=50).learner_config().sparse.capacity == 50
 
 
+def test_the_hand_over_reaches_the_learner():
+    assert LearningSettings(hand_over=True).learner_config().hand_over
+    assert not LearningSettings().learner_config().hand_over
+
+
 def test_times_become_sample_counts_at_the_stride():
     config = LearningSettings(stride=4, rate=1000.0, first_fit_at=2.0, refit_every=5.0,
                               fit_window=10.0, change_fit_after=1.0).learner_config()

@@ -99,9 +99,17 @@ def parse_variant(words: Sequence[str]) -> Tuple[str, LearningSettings]:
         if not sep or key not in fields:
             raise ValueError(f'variant {name}: {word!r} is not FIELD=VALUE with FIELD one of '
                              f'{sorted(fields)}')
-        kind = type(getattr(LearningSettings(), key))
-        changes[key] = kind(value)
+        changes[key] = _typed(type(getattr(LearningSettings(), key)), value, f'variant {name}: {key}')
     return name, LearningSettings(**changes)
+
+
+def _typed(kind: type, value: str, what: str) -> object:
+    """``value`` as a ``kind``; a bool is ``true`` or ``false`` (``bool('false')`` is True)."""
+    if kind is not bool:
+        return kind(value)
+    if value.lower() not in ('true', 'false'):
+        raise ValueError(f'{what} must be true or false, got {value!r}')
+    return value.lower() == 'true'
 
 
 def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration: float,

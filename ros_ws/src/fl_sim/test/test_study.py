@@ -18,10 +18,12 @@ def test_a_variant_is_the_default_settings_with_typed_fields_changed():
     assert name == 'coarse'
     assert settings == LearningSettings(stride=10, fit_apply_delay=1.5, gp='exact')
     assert parse_variant(['default']) == ('default', LearningSettings())
+    assert parse_variant(['x', 'hand_over=true'])[1].hand_over
+    assert not parse_variant(['x', 'hand_over=False'])[1].hand_over
 
 
 @pytest.mark.parametrize('words', [[], ['x', 'no_such_field=1'], ['x', 'stride'], ['x', 'stride=a'],
-                                   ['nominal']])
+                                   ['x', 'hand_over=1'], ['nominal']])
 def test_a_malformed_variant_is_refused(words):
     with pytest.raises(ValueError):
         parse_variant(words)

@@ -20,7 +20,7 @@ from .exact import ExactConfig
 from .fit import FitConfig
 from .hyperparameters import Hyperparameters
 from .normalization import Normalization
-from .refit import MODEL_KINDS, FitOutcome, FitProblem, new_model, solve_fit
+from .refit import MODEL_KINDS, FitOutcome, FitProblem, Model, new_model, solve_fit
 from .samples import QUEUED, REJECTED, REPLACED, ADDED, UpdateResult, rejected, sample_problem
 from .sparse import SparseConfig, warm_up
 from .storage import read_model_file, save_model
@@ -40,8 +40,13 @@ class LearnerConfig:
     :param fit_samples: samples the fit uses, evenly spaced over the window (O(N³) per
         likelihood evaluation).
     :param window: samples retained for fits and rebuilds (10 s at 1 kHz).
-    :param catch_up_per_update: most samples the model absorbs per :meth:`~OnlineLearner.absorb`
-        call; above 1, a model rebuilt by a fit catches up on the samples that arrived meanwhile.
+    :param catch_up_per_update: most samples a model rebuilt by a fit absorbs per
+        :meth:`~OnlineLearner.absorb` call, catching up on the samples that arrived after the
+        fit's snapshot.
+    :param hand_over: False: the rebuilt model replaces the current one as the fit is applied and
+        catches up while it predicts. True: it catches up while the current model keeps
+        predicting and learning, and replaces it once it has every sample (needs
+        ``catch_up_per_update`` ≥ 2); the README's *Across arms* compares the two.
     :param residual_time_constant: samples of the running residual RMS (exponential average).
     :param change_ratio: κ; a change of the dynamics (e.g. a payload) is detected when some
         joint's short-term residual RMS exceeds κ times its running residual RMS; a fit on the
@@ -69,6 +74,7 @@ class LearnerConfig:
     change_time_constant: float = 50.0
     change_samples: int = 250
     velocity_feature_width: float = 0.0
+    hand_over: bool = False
 
     def __post_init__(self) -> None:
         if self.model not in MODEL_KINDS:
@@ -79,6 +85,9 @@ class LearnerConfig:
         for name in ('fit_samples', 'window', 'catch_up_per_update'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be >= 1, got {getattr(self, name)}')
+        if self.hand_over and self.catch_up_per_update < 2:
+            raise ValueError(f'a hand-over needs catch_up_per_update >= 2 (the rebuilt model must '
+                             f'gain on the arriving samples), got {self.catch_up_per_update}')
         if not self.residual_time_constant >= 1.0:
             raise ValueError(f'residual_time_constant must be >= 1, got '
                              f'{self.residual_time_constant}')
@@ -166,6 +175,8 @@ class OnlineLearner:
         self.counters = LearnerCounters()
         self.last_reason = ''
         self._through = 0               # window samples the model has processed
+        self._candidate: Optional[Model] = None     # a rebuilt model catching up (hand_over)
+        self._candidate_through = 0                 # window samples the candidate has absorbed
         self._mean_square = np.zeros(self.n_joints)
         self._recent_mean_square = np.zeros(self.n_joints)
         self._residual_count = 0
@@ -237,7 +248,15 @@ class OnlineLearner:
             return self._rejected(problem)
         self.window.push(self.model_inputs(np.asarray(x, dtype=float)),
                          self.normalization.outputs(np.asarray(y, dtype=float)))
-        return self._catch_up()
+        result = self._catch_up()
+        self._catch_up_candidate()
+        return result
+
+    @property
+    def candidate_lag(self) -> int:
+        """Samples a handed-over model still has to absorb before it replaces the current one
+        (0: none waiting)."""
+        return 0 if self._candidate is None else self.window.total - self._candidate_through
 
     def _catch_up(self) -> UpdateResult:
         """Let the model absorb pending window samples in order, at most the configured number."""
@@ -248,6 +267,28 @@ class OnlineLearner:
             result = self._learn(*window.sample(self._through))
             self._through += 1
         return result if self._through == window.total else UpdateResult(True, QUEUED)
+
+    def _catch_up_candidate(self) -> None:
+        """A handed-over model absorbs pending window samples in order, at most
+        ``catch_up_per_update``; once it has them all it replaces the current model."""
+        candidate, window = self._candidate, self.window
+        if candidate is None:
+            return
+        through = max(self._candidate_through, window.oldest)
+        for _ in range(min(window.total - through, self.config.catch_up_per_update)):
+            candidate._absorb(*window.sample(through))
+            through += 1
+        self._candidate_through = through
+        if through == window.total:
+            self._candidate = None
+            self._swap(candidate, through)
+
+    def _swap(self, model: Model, through: int) -> None:
+        """``model``, which has absorbed the first ``through`` window samples, predicts from now on."""
+        self.model = model
+        self._through = through
+        self.counters.fits += 1
+        self._fit_pending = False
 
     def _learn(self, x: np.ndarray, y: np.ndarray) -> UpdateResult:
         result = self.model._absorb(x, y)
@@ -314,18 +355,22 @@ class OnlineLearner:
 
     def apply_fit(self, outcome: FitOutcome) -> None:
         """Swap in the rebuilt model (O(1)); the samples that arrived after the snapshot are
-        absorbed by the next :meth:`absorb` calls, ``catch_up_per_update`` at a time."""
+        absorbed by the next :meth:`absorb` calls, ``catch_up_per_update`` at a time. With
+        ``hand_over`` the current model keeps predicting until the rebuilt one has caught up (at
+        once if nothing arrived); no other fit starts before that."""
         model = outcome.model
         if (model.n_out, model.dim) != (self.n_joints, self.model_dim):
             raise ValueError(f'fitted model is for {model.n_out} outputs on R^{model.dim}, '
                              f'need {self.n_joints} on R^{self.model_dim}')
-        self.model = model
-        self._through = outcome.through
-        self.counters.fits += 1
-        self._fit_pending = False
+        if self.config.hand_over:
+            self._candidate, self._candidate_through = model, outcome.through
+        else:
+            self._swap(model, outcome.through)
         self._change_at = self._fitting_change = None
         self._armed_at = outcome.through + self.config.change_samples
         self._next_fit_at = outcome.through + self.config.refit_every if self.config.refit_every else 0
+        if self._candidate is not None and self.candidate_lag == 0:
+            self._catch_up_candidate()
 
     def abandon_fit(self) -> None:
         """Forget a fit in progress (e.g. its worker failed): the schedule's fit, or a detected
