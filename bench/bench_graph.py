@@ -4,6 +4,9 @@
   needs at least one such round trip (state → controller → torque), so steps/s ≤ round trips/s;
 * ceiling 2 — the in-process composition of the same modules (fl_sim.composition), no ROS;
   also with the GP off: what the plant, FL law, MPC and dataset cost without messages or GP;
+* what one publish costs by where its readers are (bench.publish): the loop's largest single
+  cost; in the grouped layout each of the loop process's messages has a reader, the recorder,
+  in the other process;
 * the graph, GP on and recording, in each process layout (fl_sim.graph.LAYOUTS), with the CPU
   each process used per sim second (where the time goes);
 * realtime mode at 1 kHz for 20 s (quick: 5 s), not recorded: the plant's deadline-miss and
@@ -17,6 +20,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import List
 
 from bench.common import print_table
 from fl_learning.controller import LearningSettings
@@ -33,6 +37,22 @@ def pingpong(seconds: float) -> dict:
         echo.terminate()
         echo.wait(10)
     return json.loads(out)
+
+
+PUBLISH_CASES = ((0, 0), (1, 0), (0, 1), (2, 1))   # (readers in the process, in others)
+
+
+def publish_costs() -> List[dict]:
+    rows = []
+    for local, remote in PUBLISH_CASES:
+        out = subprocess.run([sys.executable, '-m', 'bench.publish', 'measure', str(local),
+                              str(remote)], check=True, capture_output=True, text=True,
+                             timeout=120).stdout
+        row = json.loads(out)
+        if row['matched'] != local + remote:
+            raise RuntimeError(f'publish bench: {row["matched"]} of {local + remote} readers matched')
+        rows.append(row)
+    return rows
 
 
 def in_process(seconds: float, learning: LearningSettings = LearningSettings()) -> dict:
@@ -63,6 +83,7 @@ def run(quick: bool) -> dict:
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
         directory = Path(tmp)
         ceiling = pingpong(3.0 if quick else 10.0)
+        publishing = publish_costs()
         composed = in_process(seconds)
         composed_nominal = in_process(seconds, LearningSettings(gp='none'))
         layouts = {layout: graph(directory, seconds, layout=layout) for layout in LAYOUTS}
@@ -81,12 +102,18 @@ def run(quick: bool) -> dict:
                 [['bare rclpy ping-pong, round trips/s', ceiling['round_trips_per_s']],
                  ['in-process composition, RTF', composed['real_time_factor']],
                  ['in-process composition, GP off, RTF', composed_nominal['real_time_factor']]])
+    alone = publishing[0]['p50_us']
+    print_table('one publish (7-joint JointState, loop QoS) by where its readers are',
+                ['readers in the process', 'in other processes', 'p50 [µs]', 'p99 [µs]',
+                 'x no reader (p50)'],
+                [[r['local_readers'], r['remote_readers'], r['p50_us'], r['p99_us'],
+                  r['p50_us'] / alone] for r in publishing])
     misses = realtime['deadline_misses'] / max(realtime['steps'], 1)
     late = realtime['commands_late'] / max(realtime['steps'], 1)
     print_table(f'realtime, 1 kHz, {realtime_seconds:g} s (target: deadline misses <= 1 %)',
                 ['deadline misses', 'late commands', 'RTF'],
                 [[f'{100 * misses:.1f} %', f'{100 * late:.1f} %', realtime['real_time_factor']]])
-    return {'pingpong': ceiling, 'in_process': composed, 'in_process_gp_off': composed_nominal,
+    return {'pingpong': ceiling, 'publish': publishing, 'in_process': composed, 'in_process_gp_off': composed_nominal,
             'lockstep': layouts,
             'ratios': {layout: {'to_pingpong': steps_per_s[layout] / ceiling['round_trips_per_s'],
                                 'to_in_process': layouts[layout]['real_time_factor']
