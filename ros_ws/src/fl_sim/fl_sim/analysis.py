@@ -554,24 +554,29 @@ def _moving_rms(x: np.ndarray, width: int) -> np.ndarray:
 
 
 def _step_response(run: Run, time: float) -> dict:
-    """Tracking error around a step event at ``time`` [s] (e.g. the payload attaching).
-
-    e_k = ‖q_d,k − q_k‖ over the moving joints, q true [mrad]. Pre-event level ē: RMS of e over
-    [time − PRE_EVENT_WINDOW, time); peak: max e from the event on. Recovery: the first t_r ≥ time
-    from which the trailing RECOVERY_WINDOW moving RMS of e stays ≤ RECOVERY_FACTOR · ē until the
-    end of the run; its delay t_r − time [s] (None if the moving RMS ends above the threshold).
-    """
+    """:func:`step_response` of the run's moving joints at an event at ``time`` [s]."""
     if not run.t[0] <= time < run.t[run.steps - 1] + run.period:
         raise BagError(f'event at {time} s is outside the run '
                        f'[{run.t[0]}, {run.t[run.steps - 1] + run.period}) s')
-    error = np.linalg.norm((run.q_reference - run.q_true)[:run.steps][:, moving_joints(run)],
-                           axis=1) * 1e3
-    t = run.t[:run.steps]
-    event = int(np.searchsorted(t, time - run.period / 2))
+    error = (run.q_reference - run.q_true)[:run.steps][:, moving_joints(run)]
+    return step_response(run.t[:run.steps], error, time, run.period)
+
+
+def step_response(t: np.ndarray, error: np.ndarray, time: float, period: float) -> dict:
+    """Tracking error around a step event at ``time`` [s] (e.g. the payload attaching).
+
+    ``error``: q_d − q (K, joints) at the steps t (K,) [rad]; e_k = ‖error_k‖ [mrad]. Pre-event
+    level ē: RMS of e over [time − PRE_EVENT_WINDOW, time); peak: max e from the event on.
+    Recovery: the first t_r ≥ time from which the trailing RECOVERY_WINDOW moving RMS of e stays
+    ≤ RECOVERY_FACTOR · ē until the end; its delay t_r − time [s] (None if the moving RMS ends
+    above the threshold).
+    """
+    error = np.linalg.norm(error, axis=1) * 1e3
+    event = int(np.searchsorted(t, time - period / 2))
     before = error[(t >= time - PRE_EVENT_WINDOW) & (t < time)]
     level = float(_rms(before))
     after = error[event:]
-    moving = _moving_rms(error, max(1, int(round(RECOVERY_WINDOW / run.period))))[event:]
+    moving = _moving_rms(error, max(1, int(round(RECOVERY_WINDOW / period))))[event:]
     above = np.flatnonzero(~(moving <= RECOVERY_FACTOR * level))
     if above.size == 0:
         recovery = 0.0
@@ -585,7 +590,7 @@ def _step_response(run: Run, time: float) -> dict:
         'pre_rms_mrad': level, 'peak_mrad': None if peak is None else after[peak],
         'peak_time_s': None if peak is None else t[event + peak],
         'recovery_window_s': RECOVERY_WINDOW, 'threshold_mrad': RECOVERY_FACTOR * level,
-        'recovery_time_s': recovery, 'observed_after_s': t[-1] + run.period - time,
+        'recovery_time_s': recovery, 'observed_after_s': t[-1] + period - time,
         f'recovered_within_{RECOVERY_TARGET:g}s': recovery is not None
         and recovery <= RECOVERY_TARGET,
         'final_moving_rms_mrad': moving[-1],

@@ -15,6 +15,8 @@ from fl_learning.robot_model import RobotModel
 from fl_learning.validation import finite_vector
 from fl_sim.true_model import density_second_moment
 
+FLANGE_COM = (0.0, 0.0, 0.05)   # [m] the default payload's centre of mass in the flange frame
+
 
 @dataclass(frozen=True)
 class Payload:

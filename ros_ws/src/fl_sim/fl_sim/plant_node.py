@@ -45,7 +45,7 @@ from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 from fl_sim.description import iiwa7_urdf
 from fl_sim.encoder import EncoderNoise
-from fl_sim.payload import Payload
+from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
 from rclpy.node import Node
 
@@ -126,7 +126,7 @@ class PlantNode(Node):
         friction = declare(self, 'friction', True, 'simulate joint friction (viscous + Coulomb + Stribeck)')
         payload_mass = declare(self, 'payload_mass', 0.0, 'payload at the flange [kg] (0: none)',
                                (0.0, 50.0))
-        payload_com = declare(self, 'payload_com', [0.0, 0.0, 0.05], 'payload centre of mass in '
+        payload_com = declare(self, 'payload_com', list(FLANGE_COM), 'payload centre of mass in '
                               'the flange frame [m]', (-1.0, 1.0))
         payload_time = declare(self, 'payload_attach_time', 0.0, 'sim time the payload is '
                                'attached [s]', (0.0, 1e6))

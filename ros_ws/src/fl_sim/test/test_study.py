@@ -3,11 +3,13 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from fl_learning.controller import LearningSettings
 from fl_sim.encoder import EncoderNoise
 from fl_sim.experiment import EXACT_CAPACITY, exact_stride
+from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.report import replace_section
 from fl_sim.study import (ORACLE, README_BEGIN, README_END, parse_variant, readme_section,
                           section_markers, study)
@@ -69,3 +71,20 @@ def test_encoder_noise_reaches_the_runs_and_the_section_names_it():
     assert section.startswith('<!-- study-noise:begin') and section.endswith('<!-- study-noise:end -->')
     readme = f'{README_BEGIN}\nclean\n{README_END}\n'
     assert replace_section(readme, section, *section_markers(noisy)) == f'{readme}\n{section}\n'
+
+
+def test_a_payload_reaches_the_runs_and_its_recovery_the_section():
+    """Nominal FL never learns the payload: its error stays above twice the level before the step,
+    so the arm does not recover; the section names the payload and tabulates the recovery."""
+    payload = Payload(2.0, np.array(FLANGE_COM), attach_time=0.2)
+    loaded, clean = (study({'plain': LearningSettings(gp='none')}, seeds=[0], duration=0.4,
+                           last=0.1, jobs=1, payload=load) for load in (payload, None))
+    assert loaded['payload'] == [2.0, 0.2] and clean['payload'] is None
+    assert loaded['nominal_rms_mrad']['0'] != clean['nominal_rms_mrad']['0']
+    entry = loaded['variants']['plain']
+    assert entry['seeds']['0']['recovery_s'] is None and entry['recovered_in_time'] == 0
+    assert 'recovery_s' not in clean['variants']['plain']['seeds']['0']
+    loaded['command'] = 'scripts/fl_study --seeds 0 --payload 2 --payload-at 0.2'
+    section = readme_section(loaded)
+    assert section.startswith('<!-- study-payload:begin') and 'a 2 kg payload attached at 0.2 s;' in section
+    assert '| plain | never | 0/1 |' in section
