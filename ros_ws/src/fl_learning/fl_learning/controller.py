@@ -229,6 +229,7 @@ class LearningSettings:
     change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
     velocity_feature_width: float = 0.1  # w of the GP inputs tanh(q̇ / w) [rad/s] (0: off)
     hand_over: bool = False          # a fit's model catches up before it is used (LearnerConfig)
+    change_response: str = 'replace'  # after a detected change: replace | residual (LearnerConfig)
     sample_window: int = 1           # transitions averaged into one sample (the dataset node's)
 
     def samples(self, seconds: float) -> int:
@@ -250,7 +251,7 @@ class LearningSettings:
                              change_ratio=self.change_ratio,
                              change_samples=max(2, self.samples(self.change_fit_after)),
                              velocity_feature_width=self.velocity_feature_width,
-                             hand_over=self.hand_over)
+                             hand_over=self.hand_over, change_response=self.change_response)
 
 
 def input_scales(model: RobotModel, acceleration_scale: float) -> np.ndarray:

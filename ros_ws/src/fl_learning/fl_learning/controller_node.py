@@ -32,6 +32,7 @@ from fl_learning.controller import SPARSE_CAPACITY, LearningSettings, build_cont
 from fl_learning.conversions import time_msg, to_field
 from fl_learning.fit_worker import FitWorker
 from fl_learning.gp import OnlineLearner
+from fl_learning.gp.learner import CHANGE_RESPONSES
 from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
@@ -158,7 +159,11 @@ class ControllerNode(Node):
                                            '(0: off)', (0.0, 100.0)),
             hand_over=declare(self, 'hand_over', d.hand_over, "a fit's rebuilt model catches up "
                               'on the samples since its snapshot before it replaces the model in '
-                              'use (false: it replaces it at once and catches up while in use)'))
+                              'use (false: it replaces it at once and catches up while in use)'),
+            change_response=declare(self, 'change_response', d.change_response, 'after a detected '
+                                    'change of the dynamics: replace (the model, by one fitted on '
+                                    'the samples since) or residual (keep it, learn the difference)',
+                                    choices=CHANGE_RESPONSES))
 
     # -- input ------------------------------------------------------------------------------
 
@@ -223,7 +228,7 @@ class ControllerNode(Node):
         try:
             self.core.learner.save(self.save_path)
             response.success, response.message = True, f'model saved to {self.save_path}'
-        except OSError as error:
+        except (OSError, ValueError) as error:
             response.success, response.message = False, f'cannot save to {self.save_path}: {error}'
         self.get_logger().info(response.message)
         return response

@@ -7,6 +7,7 @@ from threadpoolctl import threadpool_limits
 from fl_learning.gp import (ExactConfig, FitConfig, Hyperparameters, LearnerConfig, OnlineLearner,
                             SparseConfig, load_model, save_model, solve_fit)
 from fl_learning.gp import storage
+from fl_learning.gp.residual import ResidualModel
 
 N_JOINTS = 2
 SCALES = np.array([2.0, 2.0, 1.5, 1.5, 10.0, 10.0])   # (q, q̇, q̈) scales of the two joints
@@ -289,6 +290,50 @@ def test_a_change_of_the_dynamics_triggers_a_fit_on_the_samples_since_then():
         if quiet.fit_due:
             quiet.fit_now()
     assert quiet.counters.changes == 0 and quiet.counters.fits == 1
+
+
+def test_a_residual_change_response_keeps_what_was_learnt_and_learns_the_difference():
+    """``change_response='residual'``: at the detection the model becomes the frozen base of a
+    residual model whose new part learns the step online (no fit of the change). After the same
+    step in the target it predicts better than the model rebuilt from the samples since the
+    change, the base never moves, and a later fit is of the new part, on the samples since the
+    change, with targets y − f_base."""
+    inputs, outputs = samples(3000)
+    step = 1500
+    outputs[step:] += np.array([1.5, -1.0])
+
+    def run(response):
+        learner = OnlineLearner(N_JOINTS, SCALES, config(refit_every=0, change_samples=500,
+                                                         change_response=response))
+        residuals, due, frozen = [], [], None
+        for i, (x, y) in enumerate(zip(inputs, outputs)):
+            residuals.append(learner.absorb(x, y).residual)
+            if frozen is None and isinstance(learner.model, ResidualModel):
+                frozen = learner.model.base.predict_batch(inputs[:100])   # at the detection
+            if learner.fit_due:
+                due.append(i)
+                learner.apply_fit(solve_fit(learner.fit_problem()))
+        return learner, np.sqrt(np.mean(np.square(residuals[-500:]))), due, frozen
+
+    residual, residual_rms, due, frozen = run('residual')
+    _, replaced_rms, replaced_due, _ = run('replace')
+    assert isinstance(residual.model, ResidualModel) and residual.counters.changes == 1
+    assert due == [299] and len(replaced_due) == 2            # no fit of the change itself
+    assert residual_rms < 0.5 * replaced_rms
+    base = residual.model.base
+    np.testing.assert_array_equal(base.predict_batch(inputs[:100]), frozen)
+    problem = residual.fit_problem()                         # a later fit: of the new part
+    since = residual._residual_from
+    assert step <= since + int(LearnerConfig().change_time_constant) < step + 20
+    assert len(problem.inputs) == residual.window.total - max(residual.window.oldest, since)
+    np.testing.assert_allclose(problem.outputs, residual.window.arrays()[1][-len(problem.inputs):]
+                               - base.predict_batch(problem.inputs))
+    residual.apply_fit(solve_fit(problem))
+    assert isinstance(residual.model, ResidualModel) and residual.model.base is base
+    with pytest.raises(ValueError, match='residual model'):
+        residual.save('unused.npz')
+    with pytest.raises(ValueError, match='change_response'):
+        config(change_response='forget')
 
 
 def test_velocity_features_append_tanh_of_the_velocities_to_the_scaled_inputs():

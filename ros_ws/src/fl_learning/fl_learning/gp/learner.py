@@ -21,10 +21,14 @@ from .fit import FitConfig
 from .hyperparameters import Hyperparameters
 from .normalization import Normalization
 from .refit import MODEL_KINDS, FitOutcome, FitProblem, Model, new_model, solve_fit
+from .residual import ResidualModel
 from .samples import QUEUED, REJECTED, REPLACED, ADDED, UpdateResult, rejected, sample_problem
 from .sparse import SparseConfig, warm_up
 from .storage import read_model_file, save_model
 from .window import SampleWindow
+
+
+CHANGE_RESPONSES = ('replace', 'residual')
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,13 @@ class LearnerConfig:
     :param change_time_constant: samples of the short-term residual RMS.
     :param change_samples: samples after a detection before its fit (and after any fit before
         the detector is armed again).
+    :param change_response: what a detected change does to the model. ``replace``: the change's
+        fit rebuilds it from the samples since the change alone. ``residual``: at the detection
+        the model in use stops learning and becomes the base of a
+        :class:`~fl_learning.gp.residual.ResidualModel`, whose new part learns y − f_base from
+        then on, online, with the hyperparameters in use (no fit of the change: on the payload
+        scenario the part fitted on the first second after the change tracked worse than the one
+        learning online); a later scheduled fit is of that part, on the samples since the change.
     :param velocity_feature_width: w [rad/s]; > 0 adds n inputs tanh(q̇_j / w) to the GP's
         (a kernel on X warped by them, still a function of X), so that a squared-exponential
         kernel can follow the sign-like change of Coulomb and Stribeck friction at q̇_j = 0
@@ -75,6 +86,7 @@ class LearnerConfig:
     change_samples: int = 250
     velocity_feature_width: float = 0.0
     hand_over: bool = False
+    change_response: str = 'replace'
 
     def __post_init__(self) -> None:
         if self.model not in MODEL_KINDS:
@@ -85,6 +97,9 @@ class LearnerConfig:
         for name in ('fit_samples', 'window', 'catch_up_per_update'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be >= 1, got {getattr(self, name)}')
+        if self.change_response not in CHANGE_RESPONSES:
+            raise ValueError(f'change_response must be one of {CHANGE_RESPONSES}, got '
+                             f'{self.change_response!r}')
         if self.hand_over and self.catch_up_per_update < 2:
             raise ValueError(f'a hand-over needs catch_up_per_update >= 2 (the rebuilt model must '
                              f'gain on the arriving samples), got {self.catch_up_per_update}')
@@ -177,6 +192,8 @@ class OnlineLearner:
         self._through = 0               # window samples the model has processed
         self._candidate: Optional[Model] = None     # a rebuilt model catching up (hand_over)
         self._candidate_through = 0                 # window samples the candidate has absorbed
+        self._residual_from: Optional[int] = None   # window sample the residual model learns from
+        self._fitting_base: Optional[Model] = None  # the base the fit in progress is relative to
         self._mean_square = np.zeros(self.n_joints)
         self._recent_mean_square = np.zeros(self.n_joints)
         self._residual_count = 0
@@ -308,10 +325,24 @@ class OnlineLearner:
         if (config.change_ratio and self._change_at is None and self._armed_at is not None
                 and self._through >= self._armed_at
                 and (self._recent_mean_square > config.change_ratio**2 * self._mean_square).any()):
-            self._change_at = self._through
             counters.changes += 1
+            if config.change_response == 'residual':
+                self._learn_residual_from(self._through)
+            else:
+                self._change_at = self._through
         return dataclasses.replace(result,
                                    residual=self.normalization.mean_to_outputs(result.residual))
+
+    def _learn_residual_from(self, detected: int) -> None:
+        """The model in use becomes the frozen base of a residual model; its new part (same kind,
+        same hyperparameters) learns from the next sample on, and later fits use the samples from
+        ``change_time_constant`` before the detection. The detector rests for ``change_samples``
+        (the new part's first residuals are the change itself)."""
+        config = self.config
+        delta = new_model(config.model, self.model.hyperparameters, config.sparse, config.exact)
+        self.model = ResidualModel(self.model, delta)
+        self._residual_from = detected - int(config.change_time_constant)
+        self._armed_at = detected + config.change_samples
 
     def _rejected(self, reason: str) -> UpdateResult:
         self.counters.rejected += 1
@@ -343,11 +374,16 @@ class OnlineLearner:
             raise ValueError(f'need at least 2 samples to fit, have {len(self.window)}')
         inputs, outputs = self.window.arrays()
         config = self.config
+        start = self.window.oldest
         if self.change_fit_due:
-            start = max(self.window.oldest, self._change_at - int(config.change_time_constant))
-            skip = start - self.window.oldest
-            inputs, outputs = inputs[skip:], outputs[skip:]
+            start = max(start, self._change_at - int(config.change_time_constant))
             self._fitting_change, self._change_at = self._change_at, None
+        if self._residual_from is not None:
+            start = max(start, self._residual_from)
+        inputs, outputs = inputs[start - self.window.oldest:], outputs[start - self.window.oldest:]
+        if isinstance(self.model, ResidualModel):
+            outputs = self.model.residual_targets(inputs, outputs)
+            self._fitting_base = self.model.base
         initial = self._initial_hyperparameters if self._warm_start else None
         self._fit_pending = True
         return FitProblem(inputs, outputs, self.window.total, initial, config.model,
@@ -362,6 +398,8 @@ class OnlineLearner:
         if (model.n_out, model.dim) != (self.n_joints, self.model_dim):
             raise ValueError(f'fitted model is for {model.n_out} outputs on R^{model.dim}, '
                              f'need {self.n_joints} on R^{self.model_dim}')
+        if self._fitting_base is not None:
+            model, self._fitting_base = ResidualModel(self._fitting_base, model), None
         if self.config.hand_over:
             self._candidate, self._candidate_through = model, outcome.through
         else:
@@ -376,6 +414,7 @@ class OnlineLearner:
         """Forget a fit in progress (e.g. its worker failed): the schedule's fit, or a detected
         change's, is due again."""
         self._fit_pending = False
+        self._fitting_base = None
         if self._fitting_change is not None:
             self._change_at, self._fitting_change = self._fitting_change, None
 
@@ -388,7 +427,13 @@ class OnlineLearner:
     # ------------------------------------------------------------------ storage
 
     def save(self, path: Union[str, Path]) -> None:
-        """Write the model, normalisation, configuration and fit count to one file."""
+        """Write the model, normalisation, configuration and fit count to one file.
+
+        :raises ValueError: for a residual model (after a change; its file format is not there yet).
+        """
+        if isinstance(self.model, ResidualModel):
+            raise ValueError('the model is a residual model (adapted to a change of the dynamics); '
+                             'saving one is not supported yet')
         save_model(path, self.model, self.normalization,
                    {'learner_config': self.config.to_dict(), 'n_joints': self.n_joints,
                     'fits': self.counters.fits})
