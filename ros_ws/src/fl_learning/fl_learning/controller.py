@@ -209,7 +209,12 @@ class LearningSettings:
     * a 2 s delay from a fit's start to its use (5 s was worse), and a stride of 4 (shorter was
       worse);
     * the velocity features' width w = 0.1 rad/s, chosen on arms 0-3 and checked on 4-7 among
-      0.02-0.3 rad/s.
+      0.02-0.3 rad/s;
+    * after a detected change (a payload), a residual model: what was learnt stays as a frozen
+      base and a new part learns the difference. Replacing the model by one fitted on the
+      samples since the change was worse than nominal FL on most arms with the payload
+      scenario's payload (README, *Across arms, with a payload*: gp-replace); without a payload
+      the two do the same.
     """
 
     gp: str = 'sparse'               # sparse (bounded cost) | exact (the paper's GP) | none
@@ -226,10 +231,10 @@ class LearningSettings:
     max_fits: int = 2                # fits the schedule may start (0: no limit)
     acceleration_scale: float = 10.0  # GP input scale of q̈ [rad/s²]
     change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
-    change_fit_after: float = 1.0    # learning after a detected change before its fit [s]
+    change_fit_after: float = 1.0    # after a change: learning before its fit (replace), detector rest [s]
     velocity_feature_width: float = 0.1  # w of the GP inputs tanh(q̇ / w) [rad/s] (0: off)
     hand_over: bool = False          # a fit's model catches up before it is used (LearnerConfig)
-    change_response: str = 'replace'  # after a detected change: replace | residual (LearnerConfig)
+    change_response: str = 'residual'  # after a detected change: residual | replace (LearnerConfig)
     sample_window: int = 1           # transitions averaged into one sample (the dataset node's)
 
     def samples(self, seconds: float) -> int:

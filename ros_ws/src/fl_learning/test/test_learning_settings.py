@@ -11,9 +11,11 @@ def test_the_sparse_gp_settings_reach_the_learner():
     assert LearningSettings(capacity=50).learner_config().sparse.capacity == 50
 
 
-def test_the_hand_over_reaches_the_learner():
+def test_the_hand_over_and_the_change_response_reach_the_learner():
     assert LearningSettings(hand_over=True).learner_config().hand_over
     assert not LearningSettings().learner_config().hand_over
+    assert LearningSettings().learner_config().change_response == 'residual'
+    assert LearningSettings(change_response='replace').learner_config().change_response == 'replace'
 
 
 def test_times_become_sample_counts_at_the_stride():
