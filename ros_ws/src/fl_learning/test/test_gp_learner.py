@@ -336,6 +336,30 @@ def test_a_residual_change_response_keeps_what_was_learnt_and_learns_the_differe
         config(change_response='forget')
 
 
+@pytest.mark.parametrize('hand_over', [False, True])
+def test_a_fit_in_progress_at_a_residual_change_response_is_dropped(hand_over):
+    """A fit snapshotted before the change describes the dynamics before it: applied after the
+    detection, it neither replaces the residual model nor wakes the resting detector."""
+    inputs, outputs = samples(2500)
+    outputs[1500:] += np.array([1.5, -1.0])
+    learner = OnlineLearner(N_JOINTS, SCALES, config(refit_every=1150, change_response='residual',
+                                                     hand_over=hand_over))
+    problem = None
+    for i, (x, y) in enumerate(zip(inputs, outputs)):
+        learner.absorb(x, y)
+        if learner.fit_due:
+            problem = learner.fit_problem()                  # at 299, and at 1449 before the step
+            if i == 299:
+                learner.apply_fit(solve_fit(problem))       # arms the detector
+        if i == 1700:
+            assert isinstance(learner.model, ResidualModel) and learner.counters.changes == 1
+            residual, armed = learner.model, learner._armed_at
+            learner.apply_fit(solve_fit(problem))
+            assert learner.model is residual and learner._armed_at == armed
+            assert learner.counters.fits == 1 and learner.candidate_lag == 0
+    assert learner.counters.changes == 1 and learner.model is residual
+
+
 def test_velocity_features_append_tanh_of_the_velocities_to_the_scaled_inputs():
     learner = OnlineLearner(N_JOINTS, SCALES, config(velocity_feature_width=0.1))
     inputs, outputs = samples(400)

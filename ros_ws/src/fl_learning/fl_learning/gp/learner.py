@@ -194,6 +194,7 @@ class OnlineLearner:
         self._candidate_through = 0                 # window samples the candidate has absorbed
         self._residual_from: Optional[int] = None   # window sample the residual model learns from
         self._fitting_base: Optional[Model] = None  # the base the fit in progress is relative to
+        self._fit_outdated = False      # the fit in progress predates a residual change response
         self._mean_square = np.zeros(self.n_joints)
         self._recent_mean_square = np.zeros(self.n_joints)
         self._residual_count = 0
@@ -337,8 +338,11 @@ class OnlineLearner:
         """The model in use becomes the frozen base of a residual model; its new part (same kind,
         same hyperparameters) learns from the next sample on, and later fits use the samples from
         ``change_time_constant`` before the detection. The detector rests for ``change_samples``
-        (the new part's first residuals are the change itself)."""
+        (the new part's first residuals are the change itself). A fit in progress, or a model
+        catching up, describes the dynamics before the change: it will be dropped."""
         config = self.config
+        self._fit_outdated = self._fit_pending
+        self._candidate = None
         delta = new_model(config.model, self.model.hyperparameters, config.sparse, config.exact)
         self.model = ResidualModel(self.model, delta)
         self._residual_from = detected - int(config.change_time_constant)
@@ -393,27 +397,36 @@ class OnlineLearner:
         """Swap in the rebuilt model (O(1)); the samples that arrived after the snapshot are
         absorbed by the next :meth:`absorb` calls, ``catch_up_per_update`` at a time. With
         ``hand_over`` the current model keeps predicting until the rebuilt one has caught up (at
-        once if nothing arrived); no other fit starts before that."""
+        once if nothing arrived); no other fit starts before that. A fit that started before a
+        residual change response is dropped (it describes the dynamics before the change)."""
         model = outcome.model
         if (model.n_out, model.dim) != (self.n_joints, self.model_dim):
             raise ValueError(f'fitted model is for {model.n_out} outputs on R^{model.dim}, '
                              f'need {self.n_joints} on R^{self.model_dim}')
-        if self._fitting_base is not None:
-            model, self._fitting_base = ResidualModel(self._fitting_base, model), None
-        if self.config.hand_over:
-            self._candidate, self._candidate_through = model, outcome.through
+        if self._fit_outdated:
+            self._fit_outdated = self._fit_pending = False
         else:
-            self._swap(model, outcome.through)
-        self._change_at = self._fitting_change = None
-        self._armed_at = outcome.through + self.config.change_samples
+            base = self._fitting_base
+            self._hand_over(model if base is None else ResidualModel(base, model), outcome.through)
+            self._change_at = self._fitting_change = None
+            self._armed_at = outcome.through + self.config.change_samples
+        self._fitting_base = None
         self._next_fit_at = outcome.through + self.config.refit_every if self.config.refit_every else 0
-        if self._candidate is not None and self.candidate_lag == 0:
-            self._catch_up_candidate()
+
+    def _hand_over(self, model: Model, through: int) -> None:
+        """The rebuilt ``model`` (it has absorbed ``through`` window samples) takes over: at once,
+        or with ``hand_over`` once it has caught up."""
+        if self.config.hand_over:
+            self._candidate, self._candidate_through = model, through
+            if self.candidate_lag == 0:
+                self._catch_up_candidate()
+        else:
+            self._swap(model, through)
 
     def abandon_fit(self) -> None:
         """Forget a fit in progress (e.g. its worker failed): the schedule's fit, or a detected
         change's, is due again."""
-        self._fit_pending = False
+        self._fit_pending = self._fit_outdated = False
         self._fitting_base = None
         if self._fitting_change is not None:
             self._change_at, self._fitting_change = self._fitting_change, None
