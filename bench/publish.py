@@ -41,11 +41,19 @@ def read(seconds: float) -> None:
     """A reader in its own process, for ``seconds``."""
     node = rclpy.create_node('bench_publish_reader')
     node.create_subscription(JointState, TOPIC, lambda data: None, qos.LOOP, raw=True)
+    _spin(_executor(node), seconds)
+
+
+def _executor(node) -> EventsExecutor:
     executor = EventsExecutor()
     executor.add_node(node)
+    return executor
+
+
+def _spin(executor: EventsExecutor, seconds: float) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.05)
 
 
 def measure(local: int, remote: int) -> dict:
@@ -57,11 +65,8 @@ def measure(local: int, remote: int) -> dict:
         publisher = node.create_publisher(JointState, TOPIC, qos.LOOP)
         for _ in range(local):
             node.create_subscription(JointState, TOPIC, lambda data: None, qos.LOOP, raw=True)
-        executor = EventsExecutor()
-        executor.add_node(node)
-        deadline = time.monotonic() + DISCOVERY
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        executor = _executor(node)
+        _spin(executor, DISCOVERY)
         matched = publisher.get_subscription_count()
         data, times = _message(), np.empty(MESSAGES)
         for i in range(MESSAGES):

@@ -35,19 +35,17 @@ class ResidualModel:
 
     def predict(self, x: np.ndarray, return_variance: bool = False) -> Prediction:
         """f_base(x) + μ_Δ(x) (n_out,) and, on request, f_Δ's variance (n_out,)."""
-        base = self.base.predict(x)
-        if not return_variance:
-            return base + self.delta.predict(x)
-        mean, variance = self.delta.predict(x, True)
-        return base + mean, variance
+        return self._sum('predict', x, return_variance)
 
     def predict_batch(self, inputs: np.ndarray, return_variance: bool = False) -> Prediction:
         """:meth:`predict` for N inputs (N, d)."""
-        base = self.base.predict_batch(inputs)
-        if not return_variance:
-            return base + self.delta.predict_batch(inputs)
-        mean, variance = self.delta.predict_batch(inputs, True)
-        return base + mean, variance
+        return self._sum('predict_batch', inputs, return_variance)
+
+    def _sum(self, method: str, x: np.ndarray, return_variance: bool) -> Prediction:
+        """``base``'s mean plus ``delta``'s prediction by the models' ``method``."""
+        base = getattr(self.base, method)(x)
+        delta = getattr(self.delta, method)(x, return_variance)
+        return (base + delta[0], delta[1]) if return_variance else base + delta
 
     def residual_targets(self, inputs: np.ndarray, outputs: np.ndarray) -> np.ndarray:
         """y − f_base(x) of N samples: what ``delta`` learns."""
