@@ -562,6 +562,11 @@ def _step_response(run: Run, time: float) -> dict:
     return step_response(run.t[:run.steps], error, time, run.period)
 
 
+def recovered_in_time(recovery: Optional[float]) -> bool:
+    """A recovery delay [s] (None: never) meets the target: at most RECOVERY_TARGET."""
+    return recovery is not None and recovery <= RECOVERY_TARGET
+
+
 def step_response(t: np.ndarray, error: np.ndarray, time: float, period: float) -> dict:
     """Tracking error around a step event at ``time`` [s] (e.g. the payload attaching).
 
@@ -591,8 +596,7 @@ def step_response(t: np.ndarray, error: np.ndarray, time: float, period: float) 
         'peak_time_s': None if peak is None else t[event + peak],
         'recovery_window_s': RECOVERY_WINDOW, 'threshold_mrad': RECOVERY_FACTOR * level,
         'recovery_time_s': recovery, 'observed_after_s': t[-1] + period - time,
-        f'recovered_within_{RECOVERY_TARGET:g}s': recovery is not None
-        and recovery <= RECOVERY_TARGET,
+        f'recovered_within_{RECOVERY_TARGET:g}s': recovered_in_time(recovery),
         'final_moving_rms_mrad': moving[-1],
     }
 

@@ -19,6 +19,7 @@ from typing import Dict, Optional, Sequence
 from fl_learning.controller import LearningSettings
 from fl_sim import analysis
 from fl_sim.graph import GraphOptions, run_graph
+from fl_sim.payload import attach_time
 from fl_sim.report import readme_section, replace_section, report_markdown
 
 
@@ -47,7 +48,7 @@ def exact_stride(duration: float) -> int:
 
 def scenarios(duration: float) -> Dict[str, Scenario]:
     """The five scenarios; the payload is attached at 60 % of the run."""
-    attach = round(0.6 * duration, 3)
+    attach = attach_time(duration)
     stride = exact_stride(duration)
     return {s.name: s for s in (
         Scenario('nominal', 'FL with the a priori model only (GP off)', 'none'),

@@ -16,6 +16,12 @@ from fl_learning.validation import finite_vector
 from fl_sim.true_model import density_second_moment
 
 FLANGE_COM = (0.0, 0.0, 0.05)   # [m] the default payload's centre of mass in the flange frame
+ATTACH_FRACTION = 0.6           # the experiment and the studies attach it at 60 % of a run
+
+
+def attach_time(duration: float) -> float:
+    """When a run of ``duration`` s attaches the payload [s] (ATTACH_FRACTION, to the ms)."""
+    return round(ATTACH_FRACTION * duration, 3)
 
 
 @dataclass(frozen=True)

@@ -34,11 +34,12 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from fl_learning.controller import LearningSettings
-from fl_sim.analysis import MOVING_AMPLITUDE, RECOVERY_TARGET, amplitude, step_response
+from fl_sim.analysis import (MOVING_AMPLITUDE, RECOVERY_TARGET, amplitude, recovered_in_time,
+                             step_response)
 from fl_sim.composition import Composition, on_task, run_in_process
 from fl_sim.encoder import EncoderNoise
 from fl_sim.oracle import OracleCompensation
-from fl_sim.payload import FLANGE_COM, Payload
+from fl_sim.payload import FLANGE_COM, Payload, attach_time
 from fl_sim.plant import PlantConfig
 from fl_sim.report import replace_section
 
@@ -161,12 +162,8 @@ def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration:
                                    'seeds_within_10_percent': int((worst <= 0.10).sum())}
         if payload is not None:
             table['variants'][name]['recovered_in_time'] = sum(
-                _in_time(entry['recovery_s']) for entry in per_seed.values())
+                recovered_in_time(entry['recovery_s']) for entry in per_seed.values())
     return table
-
-
-def _in_time(recovery: Optional[float]) -> bool:
-    return recovery is not None and recovery <= RECOVERY_TARGET
 
 
 def summary(table: dict) -> str:
@@ -261,7 +258,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not (0 < args.last <= args.duration):
         parser.error('need 0 < --last <= --duration')
     noise = None if args.encoder_noise is None else EncoderNoise(*args.encoder_noise)
-    attach = round(0.6 * args.duration, 3) if args.payload_at is None else args.payload_at
+    attach = attach_time(args.duration) if args.payload_at is None else args.payload_at
     if args.payload is not None and not (args.payload > 0.0 and 0.0 < attach < args.duration):
         parser.error('need --payload > 0 and 0 < --payload-at < --duration')
     payload = None if args.payload is None else Payload(args.payload, np.array(FLANGE_COM), attach)
