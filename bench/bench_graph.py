@@ -1,6 +1,6 @@
 """The full graph's lockstep real-time factor against its two ceilings, and realtime deadlines.
 
-* ceiling 1 — a bare rclpy ping-pong between two processes (bench.pingpong): a lockstep step
+* ceiling 1 — a bare rclpy ping-pong between two processes (fl_sim.pingpong): a lockstep step
   needs at least one such round trip (state → controller → torque), so steps/s ≤ round trips/s;
 * ceiling 2 — the in-process composition of the same modules (fl_sim.composition), no ROS;
   also with the GP off: what the plant, FL law, MPC and dataset cost without messages or GP;
@@ -24,19 +24,9 @@ from typing import List
 
 from bench.common import print_table
 from fl_learning.controller import LearningSettings
+from fl_sim import pingpong
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import LAYOUTS, GraphOptions, run_graph
-
-
-def pingpong(seconds: float) -> dict:
-    echo = subprocess.Popen([sys.executable, '-m', 'bench.pingpong', 'echo'])
-    try:
-        out = subprocess.run([sys.executable, '-m', 'bench.pingpong', 'ping', str(seconds)],
-                             check=True, capture_output=True, text=True, timeout=120).stdout
-    finally:
-        echo.terminate()
-        echo.wait(10)
-    return json.loads(out)
 
 
 PUBLISH_CASES = ((0, 0), (1, 0), (0, 1), (2, 1))   # (readers in the process, in others)
@@ -82,7 +72,7 @@ def run(quick: bool) -> dict:
     seconds, realtime_seconds = (2.0, 5.0) if quick else (5.0, 20.0)
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
         directory = Path(tmp)
-        ceiling = pingpong(3.0 if quick else 10.0)
+        ceiling = pingpong.measure(3.0 if quick else 10.0)
         publishing = publish_costs()
         composed = in_process(seconds)
         composed_nominal = in_process(seconds, LearningSettings(gp='none'))

@@ -10,6 +10,7 @@ targets checked. ``--readme`` replaces the README's generated results section.
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Dict, Optional, Sequence
 
 from fl_learning.controller import LearningSettings
-from fl_sim import analysis
+from fl_sim import analysis, pingpong
 from fl_sim.graph import GraphOptions, run_graph
 from fl_sim.payload import attach_time
 from fl_sim.report import readme_section, replace_section, report_markdown
@@ -31,6 +32,7 @@ class Scenario:
     parameters: Dict[str, Dict[str, object]] = field(default_factory=dict)
 
 
+PINGPONG_SECONDS = 3.0     # the ping-pong ceiling measured before each scenario [s]
 PAYLOAD_MASS = 0.5          # [kg] at the flange, 5 cm along its z axis (2 kg saturates the wrist MPC)
 NOISE_POSITION = 1e-5       # σ [rad]: a 20-bit absolute encoder's quantisation step is 6e-6 rad
 NOISE_VELOCITY = 1e-3       # σ [rad/s]: the noise of a velocity estimated at 1 kHz from it
@@ -75,6 +77,7 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
                            parameters=scenario.parameters, run_dir=out / 'logs' / scenario.name,
                            progress=True)
     print(f'experiment: {scenario.name}: {scenario.description}', flush=True)
+    ceiling = pingpong.measure(PINGPONG_SECONDS)
     result = run_graph(options)
     if result.exit_code != 0:
         raise RuntimeError(f'scenario {scenario.name} failed: {result.message}')
@@ -87,7 +90,9 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
                         'wall_s': result.wall_time, 'sim_s': result.sim_time,
                         'real_time_factor': result.real_time_factor,
                         'cpu_s_per_sim_s': {n: c / result.sim_time
-                                            for n, c in result.cpu_seconds.items()}}
+                                            for n, c in result.cpu_seconds.items()},
+                        'cores': os.cpu_count(),
+                        'pingpong_round_trips_per_s': ceiling['round_trips_per_s']}
     metrics['figures'] = [str(path.relative_to(out)) for path in figures]
     print(f'experiment: {scenario.name}: {result.message.splitlines()[0]}', flush=True)
     return metrics

@@ -67,14 +67,50 @@ def targets(results: Dict[str, dict]) -> List[Target]:
                                 'not recovered' if recovery is None else f'{recovery:.2f} s',
                                 bool(event['recovered_within_5s'])))
     if results:
-        rtf = min(m['timing']['real_time_factor'] for m in results.values())
+        slowest = min(results, key=lambda name: results[name]['timing']['real_time_factor'])
+        rtf = results[slowest]['timing']['real_time_factor']
         found.append(Target('lockstep real-time factor, full graph with recording', '≥ 1.0',
-                            f'{rtf:.2f} (slowest scenario)', rtf >= 1.0))
+                            f'{rtf:.2f} (slowest scenario, {slowest})'
+                            + _against_ceilings(results[slowest]), rtf >= 1.0))
         late = sum(m['timing']['plant']['commands_late'] for m in results.values())
         drops = sum(dropped(m) for m in results.values())
         found.append(Target('late or dropped messages (lockstep)', '0',
                             f'{late} late, {drops} dropped', late == 0 and drops == 0))
     return found
+
+
+def pingpong_ratio(metrics: dict) -> Optional[float]:
+    """Plant steps per wall second over the ping-pong round trips per second measured just
+    before the run (fl_sim.pingpong): a lockstep step needs at least one such round trip."""
+    round_trips = metrics.get('graph', {}).get('pingpong_round_trips_per_s')
+    if not round_trips:
+        return None
+    timing = metrics['timing']
+    return timing['real_time_factor'] / timing['period_s'] / round_trips
+
+
+def cpu_bound(metrics: dict) -> Optional[float]:
+    """The real-time factor the machine's cores allow the graph's processes at the CPU time they
+    used per sim second: cores / Σ CPU s per sim s (every core busy with the graph only)."""
+    graph = metrics.get('graph', {})
+    used = sum(graph.get('cpu_s_per_sim_s', {}).values())
+    return graph['cores'] / used if used > 0 and graph.get('cores') else None
+
+
+def _against_ceilings(metrics: dict) -> str:
+    """The real-time factor's context: its ratio to the ping-pong ceiling and its CPU bound."""
+    text = ''
+    ratio = pingpong_ratio(metrics)
+    if ratio is not None:
+        text += (f'; {ratio:.2f}× the ping-pong ceiling measured before it '
+                 f"({metrics['graph']['pingpong_round_trips_per_s']:.0f} round trips/s; the issue's "
+                 f'1.0 is 0.45× on its machine)')
+    bound = cpu_bound(metrics)
+    if bound is not None:
+        graph = metrics['graph']
+        text += (f"; its processes used {sum(graph['cpu_s_per_sim_s'].values()):.1f} CPU s per "
+                 f"sim s, which bounds it at {bound:.2f} on {graph['cores']} cores")
+    return text
 
 
 def dropped(metrics: dict) -> int:
@@ -165,10 +201,16 @@ def timing_table(results: Dict[str, dict]) -> str:
                      timing['plant']['commands_late'], dropped(m),
                      timing['plant']['steps_saturated'], 'yes' if timing['all_one_per_step'] else 'NO',
                      f"{mpc['solve_time_us']['p50']:.0f} / {mpc['solve_time_us']['p99']:.0f}",
-                     mpc['status'].get('FALLBACK', 0), cpu])
+                     mpc['status'].get('FALLBACK', 0), cpu, _optional(pingpong_ratio(m)),
+                     _optional(cpu_bound(m))])
     return _table(['scenario', 'RTF', 'wall [s]', 'late', 'dropped', 'saturated steps',
                    'one msg per step', 'MPC solve p50/p99 [µs]', 'MPC fallbacks',
-                   'CPU s per sim s'], rows)
+                   'CPU s per sim s', '× ping-pong', 'CPU-bound RTF'], rows)
+
+
+def _optional(value: Optional[float]) -> str:
+    return '–' if value is None else f'{value:.2f}'
+
 
 
 def _setup_line(results: Dict[str, dict], out: Path, wall: float) -> str:

@@ -2,16 +2,19 @@
 
 import pytest
 
-from fl_sim.report import README_BEGIN, README_END, replace_section, targets
+from fl_sim.report import (README_BEGIN, README_END, cpu_bound, pingpong_ratio, replace_section,
+                           targets)
 
 
-def metrics(rms, relative_error=0.05, rtf=0.5, late=0, recorder_drops=0, dataset=None, event=None):
+def metrics(rms, relative_error=0.05, rtf=0.5, late=0, recorder_drops=0, dataset=None, event=None,
+            graph=None):
     return {
+        'graph': graph or {},
         'joints': ['j1', 'j2', 'j3'],
         'tracking': {'moving': [True, True, False], 'true': {'last': {'rms_rad': rms}}},
         'compensation': {'last': {'relative_error': relative_error}},
         'events': {} if event is None else {'payload_attached': event},
-        'timing': {'real_time_factor': rtf, 'plant': {'commands_late': late},
+        'timing': {'real_time_factor': rtf, 'period_s': 0.001, 'plant': {'commands_late': late},
                    'recorder': {'drops_total': recorder_drops},
                    'dataset': {'drops': dataset or {}}},
     }
@@ -39,6 +42,17 @@ def test_payload_recovery_and_real_time_factor():
     found = by_name({'payload': metrics([1, 1, 1], rtf=1.2, event=event)})
     assert found['payload recovery'].met and found['payload recovery'].measured == '3.20 s'
     assert found['lockstep real-time factor'].met
+
+
+def test_the_real_time_factor_is_put_against_the_ping_pong_ceiling_and_the_cpu_bound():
+    graph = {'cores': 2, 'cpu_s_per_sim_s': {'a': 1.5, 'b': 3.5}, 'pingpong_round_trips_per_s': 1250.0}
+    slow = metrics([1, 1, 1], rtf=0.3, graph=graph)
+    assert pingpong_ratio(slow) == pytest.approx(0.24) and cpu_bound(slow) == pytest.approx(0.4)
+    found = by_name({'nominal': metrics([1, 1, 1], rtf=0.45), 'gp': slow})['lockstep real-time factor']
+    assert found.met is False
+    assert found.measured.startswith('0.30 (slowest scenario, gp); 0.24× the ping-pong ceiling')
+    assert '5.0 CPU s per sim s, which bounds it at 0.40 on 2 cores' in found.measured
+    assert pingpong_ratio(metrics([1, 1, 1])) is None and cpu_bound(metrics([1, 1, 1])) is None
 
 
 def test_unusable_samples_are_not_drops_but_unpaired_parts_and_recorder_losses_are():

@@ -1,13 +1,16 @@
 """Bare rclpy ping-pong between two processes: the ceiling of a lockstep step over DDS.
 
-    python -m bench.pingpong echo            # answers every /bench/ping with a /bench/pong
-    python -m bench.pingpong ping SECONDS    # prints round trips per second (JSON) and exits
+    python -m fl_sim.pingpong echo            # answers every /bench/ping with a /bench/pong
+    python -m fl_sim.pingpong ping SECONDS    # prints round trips per second (JSON) and exits
 
-The message is a 7-joint sensor_msgs/JointState, as the plant sends; QoS as the loop's
-(fl_learning.qos.LOOP); the default SingleThreadedExecutor — what a plain rclpy node gets.
+:func:`measure` runs both. The message is a 7-joint sensor_msgs/JointState, as the plant sends;
+QoS as the loop's (fl_learning.qos.LOOP); the default SingleThreadedExecutor — what a plain rclpy
+node gets. ``scripts/bench graph`` and the experiment (before each scenario) measure it, so a
+real-time factor can be read against the ceiling of the same machine at the same time.
 """
 
 import json
+import subprocess
 import sys
 import time
 
@@ -49,6 +52,23 @@ def ping(seconds: float) -> dict:
             executor.spin_once(timeout_sec=1.0)
     elapsed = time.perf_counter() - started
     return {'round_trips': sent, 'seconds': elapsed, 'round_trips_per_s': sent / elapsed}
+
+
+def measure(seconds: float) -> dict:
+    """Round trips in ``seconds`` between an echo and a ping process (``round_trips``,
+    ``seconds``, ``round_trips_per_s``); RuntimeError if they do not complete."""
+    echoing = subprocess.Popen([sys.executable, '-m', 'fl_sim.pingpong', 'echo'])
+    try:
+        out = subprocess.run([sys.executable, '-m', 'fl_sim.pingpong', 'ping', str(seconds)],
+                             capture_output=True, text=True, timeout=seconds + 60.0)
+    except subprocess.TimeoutExpired as error:
+        raise RuntimeError(f'ping-pong: no answer within {error.timeout:.0f} s') from error
+    finally:
+        echoing.terminate()
+        echoing.wait(10)
+    if out.returncode != 0:
+        raise RuntimeError(f'ping-pong failed ({out.returncode}): {out.stderr.strip()[-500:]}')
+    return json.loads(out.stdout)
 
 
 def main() -> None:
