@@ -292,12 +292,12 @@ def test_a_change_of_the_dynamics_triggers_a_fit_on_the_samples_since_then():
     assert quiet.counters.changes == 0 and quiet.counters.fits == 1
 
 
-def test_a_residual_change_response_keeps_what_was_learnt_and_learns_the_difference():
+def test_a_residual_change_response_keeps_what_was_learnt_and_learns_the_difference(tmp_path):
     """``change_response='residual'``: at the detection the model becomes the frozen base of a
     residual model whose new part learns the step online (no fit of the change). After the same
     step in the target it predicts better than the model rebuilt from the samples since the
-    change, the base never moves, and a later fit is of the new part, on the samples since the
-    change, with targets y − f_base."""
+    change, the base never moves, a later fit is of the new part, on the samples since the
+    change, with targets y − f_base, and the model saves and loads with its base."""
     inputs, outputs = samples(3000)
     step = 1500
     outputs[step:] += np.array([1.5, -1.0])
@@ -330,8 +330,15 @@ def test_a_residual_change_response_keeps_what_was_learnt_and_learns_the_differe
                                - base.predict_batch(problem.inputs))
     residual.apply_fit(solve_fit(problem))
     assert isinstance(residual.model, ResidualModel) and residual.model.base is base
-    with pytest.raises(ValueError, match='residual model'):
-        residual.save('unused.npz')
+    # Saved and loaded, it is the same residual model: same predictions, same later updates.
+    residual.save(tmp_path / 'residual.npz')
+    loaded = OnlineLearner.load(tmp_path / 'residual.npz')
+    assert isinstance(loaded.model, ResidualModel)
+    np.testing.assert_array_equal(loaded.model.base.predict_batch(inputs[:100]), frozen)
+    np.testing.assert_array_equal(loaded.predict_batch(inputs), residual.predict_batch(inputs))
+    for model in (residual, loaded):
+        feed(model, inputs[-200:], outputs[-200:] + 0.5)
+    np.testing.assert_array_equal(loaded.predict_batch(inputs), residual.predict_batch(inputs))
     with pytest.raises(ValueError, match='change_response'):
         config(change_response='forget')
 

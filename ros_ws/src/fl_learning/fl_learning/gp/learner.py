@@ -440,13 +440,8 @@ class OnlineLearner:
     # ------------------------------------------------------------------ storage
 
     def save(self, path: Union[str, Path]) -> None:
-        """Write the model, normalisation, configuration and fit count to one file.
-
-        :raises ValueError: for a residual model (after a change; its file format is not there yet).
-        """
-        if isinstance(self.model, ResidualModel):
-            raise ValueError('the model is a residual model (adapted to a change of the dynamics); '
-                             'saving one is not supported yet')
+        """Write the model (a residual model with its frozen base), normalisation, configuration
+        and fit count to one file."""
         save_model(path, self.model, self.normalization,
                    {'learner_config': self.config.to_dict(), 'n_joints': self.n_joints,
                     'fits': self.counters.fits})
