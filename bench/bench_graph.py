@@ -9,8 +9,8 @@
   in the other process;
 * the graph, GP on and recording, in each process layout (fl_sim.graph.LAYOUTS), with the CPU
   each process used per sim second (where the time goes);
-* realtime mode at 1 kHz for 20 s (quick: 5 s), not recorded: the plant's deadline-miss and
-  late-command rates.
+* realtime mode at 1 kHz for 20 s (quick: 5 s), not recorded, in each layout with the plant in a
+  process of its own: the plant's deadline-miss and late-command rates.
 """
 
 import json
@@ -26,7 +26,7 @@ from bench.common import print_table
 from fl_learning.controller import LearningSettings
 from fl_sim import pingpong
 from fl_sim.composition import Composition, run_in_process
-from fl_sim.graph import LAYOUTS, GraphOptions, run_graph
+from fl_sim.graph import LAYOUTS, GraphOptions, plant_alone, run_graph
 
 
 PUBLISH_CASES = ((0, 0), (1, 0), (0, 1), (2, 1))   # (readers in the process, in others)
@@ -79,7 +79,8 @@ def run(quick: bool) -> dict:
         layouts = {layout: graph(directory, seconds, layout=layout) for layout in LAYOUTS}
         # Not recorded: on 2 cores the recorder of a realtime run falls behind, and its backlog
         # would be the measurement (tests/test_graph.py checks that drops are counted).
-        realtime = graph(directory, realtime_seconds, mode='realtime', record=False)
+        realtime = {layout: graph(directory, realtime_seconds, mode='realtime', layout=layout,
+                                  record=False) for layout in LAYOUTS if plant_alone(layout)}
     steps_per_s = {layout: 1000.0 * r['real_time_factor'] for layout, r in layouts.items()}
     print_table('lockstep graph, GP on, recording (1 kHz plant)',
                 ['layout', 'RTF', 'steps/s', 'x ping-pong', 'x in-process', 'CPU s / sim s'],
@@ -98,15 +99,19 @@ def run(quick: bool) -> dict:
                  'x no reader (p50)'],
                 [[r['local_readers'], r['remote_readers'], r['p50_us'], r['p99_us'],
                   r['p50_us'] / alone] for r in publishing])
-    misses = realtime['deadline_misses'] / max(realtime['steps'], 1)
-    late = realtime['commands_late'] / max(realtime['steps'], 1)
+    for r in realtime.values():
+        r['deadline_miss_rate'] = r['deadline_misses'] / max(r['steps'], 1)
+        r['late_rate'] = r['commands_late'] / max(r['steps'], 1)
     print_table(f'realtime, 1 kHz, {realtime_seconds:g} s (target: deadline misses <= 1 %)',
-                ['deadline misses', 'late commands', 'RTF'],
-                [[f'{100 * misses:.1f} %', f'{100 * late:.1f} %', realtime['real_time_factor']]])
+                ['layout', 'deadline misses', 'late commands', 'RTF', 'CPU s / sim s'],
+                [[layout, f"{100 * r['deadline_miss_rate']:.1f} %", f"{100 * r['late_rate']:.1f} %",
+                  r['real_time_factor'],
+                  ', '.join(f'{n} {c:.2f}' for n, c in r['cpu_s_per_sim_s'].items())]
+                 for layout, r in realtime.items()])
     return {'pingpong': ceiling, 'publish': publishing, 'in_process': composed, 'in_process_gp_off': composed_nominal,
             'lockstep': layouts,
             'ratios': {layout: {'to_pingpong': steps_per_s[layout] / ceiling['round_trips_per_s'],
                                 'to_in_process': layouts[layout]['real_time_factor']
                                 / composed['real_time_factor']} for layout in layouts},
-            'realtime': {**realtime, 'deadline_miss_rate': misses, 'late_rate': late},
+            'realtime': realtime,
             'cpu_count': os.cpu_count()}

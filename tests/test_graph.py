@@ -206,7 +206,14 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     assert info.finished and info.message_counts['/joint_states'] > 100
 
 
-def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path):
+def test_realtime_needs_the_plant_in_a_process_of_its_own(tmp_path):
+    with pytest.raises(ValueError, match='plant alone'):
+        run_graph(GraphOptions(duration=1.0, mode='realtime', layout='grouped', run_dir=tmp_path))
+    assert not any(tmp_path.iterdir())   # refused before anything was started or written
+
+
+@pytest.mark.parametrize('layout', ['separate', 'apart'])
+def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
     # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
     # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
     # late commands saturated the drive in up to two thirds of the steps, and a saturated step
@@ -215,7 +222,7 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     paper = SinusoidalReference.paper_task()
     gentle = {'task': 'sinusoid', 'initial': paper.initial.tolist(),
               'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
-    result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none',
+    result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none', layout=layout,
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
                                     progress=False, parameters={'reference': gentle}))
     assert result.exit_code == 0, result.message

@@ -40,12 +40,21 @@ EXECUTABLES = {'recorder': ('fl_sim', 'recorder'), 'controller': ('fl_learning',
 # separate: one process per node (the default, as with `ros2 run`); grouped: the 1 kHz loop and
 # the recorder in one process (in-process delivery, ~10x cheaper per message than between
 # processes, bench graph), the 200 Hz planner and the reference in another, so the two cores
-# share the work; single: all in one process.
+# share the work; apart: the plant alone (as a robot's driver is) and every other node in one
+# process, so that each step's messages cross to one other process only; single: all in one.
 LAYOUTS = {
     'separate': tuple((name,) for name in LOOP_NODES),
     'grouped': (('plant', 'controller', 'dataset'), ('mpc', 'reference', 'recorder')),
+    'apart': (('plant',), tuple(name for name in LOOP_NODES if name != 'plant')),
     'single': (LOOP_NODES,),
 }
+
+
+
+def plant_alone(layout: str) -> bool:
+    """The layout runs the plant in a process of its own (what realtime mode needs)."""
+    return ('plant',) in LAYOUTS[layout]
+
 
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without.
 WIRING = {
@@ -224,9 +233,9 @@ def run_graph(options: GraphOptions) -> GraphResult:
     """
     if options.layout not in LAYOUTS:
         raise ValueError(f'layout must be one of {sorted(LAYOUTS)}, got {options.layout!r}')
-    if options.mode == 'realtime' and options.layout != 'separate':
-        raise ValueError('realtime mode needs the separate layout: the plant keeps its own '
-                         'wall-clock schedule in a process of its own')
+    if options.mode == 'realtime' and not plant_alone(options.layout):
+        raise ValueError('realtime mode needs a layout with the plant alone (separate, apart): '
+                         'the plant keeps its own wall-clock schedule in a process of its own')
     options.run_dir.mkdir(parents=True, exist_ok=True)
     params_file = write_params_file(options.run_dir / 'params.yaml', node_parameters(options))
     groups = [tuple(n for n in group if n != 'recorder' or options.record is not None)
@@ -356,7 +365,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     parser.add_argument('--layout', choices=sorted(LAYOUTS), default='separate',
                         help='nodes per process: separate (one each, default), grouped (the 1 kHz '
-                        'loop in one process), single')
+                        'loop in one process), apart (the plant alone, the rest in one), single')
     parser.add_argument('--gp', choices=('on', 'off', 'sparse', 'exact'), default='on',
                         help='GP compensation: on (= sparse), exact (the paper\'s GP), off')
     parser.add_argument('--seed', type=int, default=0)
