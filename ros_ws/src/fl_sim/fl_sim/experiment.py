@@ -21,7 +21,7 @@ from fl_learning.controller import LearningSettings
 from fl_sim import analysis, pingpong
 from fl_sim.graph import GraphOptions, run_graph
 from fl_sim.payload import attach_time
-from fl_sim.report import readme_section, replace_section, report_markdown
+from fl_sim.report import readme_section, replace_section, report_markdown, scenarios_wall
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,7 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
                            parameters=scenario.parameters, run_dir=out / 'logs' / scenario.name,
                            progress=True)
     print(f'experiment: {scenario.name}: {scenario.description}', flush=True)
+    started = time.monotonic()
     ceiling = pingpong.measure(PINGPONG_SECONDS)
     result = run_graph(options)
     if result.exit_code != 0:
@@ -94,6 +95,7 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
                         'cores': os.cpu_count(),
                         'pingpong_round_trips_per_s': ceiling['round_trips_per_s']}
     metrics['figures'] = [str(path.relative_to(out)) for path in figures]
+    metrics['graph']['scenario_wall_s'] = time.monotonic() - started   # with ceiling and analysis
     print(f'experiment: {scenario.name}: {result.message.splitlines()[0]}', flush=True)
     return metrics
 
@@ -130,30 +132,28 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.render is not None:
         results = json.loads((args.render / 'metrics.json').read_text())
-        write_report(results, args.render, sum(m['graph']['wall_s'] for m in results.values()),
-                     args.readme)
+        write_report(results, args.render, args.readme)
         return 0
     duration = args.duration or (3.0 if args.quick else 20.0)
     last = args.last or (1.0 if args.quick else 5.0)
     out = args.out or Path('runs') / time.strftime('%Y%m%d-%H%M%S')
-    started = time.monotonic()
     try:
         results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last)
     except RuntimeError as error:
         print(f'experiment: FAILED: {error}', file=sys.stderr)
         return 1
-    write_report(results, out, time.monotonic() - started, args.readme)
+    write_report(results, out, args.readme)
     return 0
 
 
-def write_report(results: Dict[str, dict], out: Path, wall: float, readme: Optional[Path]) -> None:
+def write_report(results: Dict[str, dict], out: Path, readme: Optional[Path]) -> None:
     """report.md in ``out``; the results section of ``readme`` if given."""
     report = out / 'report.md'
-    report.write_text(report_markdown(results, out, wall))
+    report.write_text(report_markdown(results, out))
     if readme is not None:
-        readme.write_text(replace_section(readme.read_text(), readme_section(results, out, wall)))
+        readme.write_text(replace_section(readme.read_text(), readme_section(results, out)))
         print(f'experiment: results section of {readme} updated')
-    print(f'experiment: {wall:.0f} s of runs; report {report}')
+    print(f'experiment: {scenarios_wall(results):.0f} s of runs; report {report}')
 
 
 if __name__ == '__main__':

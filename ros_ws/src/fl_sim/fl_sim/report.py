@@ -213,12 +213,18 @@ def _optional(value: Optional[float]) -> str:
 
 
 
-def _setup_line(results: Dict[str, dict], out: Path, wall: float) -> str:
+def scenarios_wall(results: Dict[str, dict]) -> float:
+    """Wall seconds the scenarios took, each with its ceiling measurement and analysis (only the
+    graph's own time for runs that did not record it)."""
+    return sum(m['graph'].get('scenario_wall_s', m['graph']['wall_s']) for m in results.values())
+
+
+def _setup_line(results: Dict[str, dict], out: Path) -> str:
     last = list(results.values())[-1]
     return (f"{len(results)} scenarios × {last['timing']['sim_duration_s']:g} s of sim time, "
             f"last window {last['window']['last_s']:g} s, layout {last['graph']['layout']}, "
             f"seed {last['scenario'].get('seed', 0)}; run {last['graph'].get('finished', out.name)} on "
-            f"{platform.machine()} × {os.cpu_count()} cores, {wall:.0f} s wall.")
+            f"{platform.machine()} × {os.cpu_count()} cores, {scenarios_wall(results):.0f} s wall.")
 
 
 def _figures(results: Dict[str, dict]) -> str:
@@ -231,10 +237,10 @@ def _figures(results: Dict[str, dict]) -> str:
     return '\n'.join(lines)
 
 
-def report_markdown(results: Dict[str, dict], out: Path, wall: float) -> str:
+def report_markdown(results: Dict[str, dict], out: Path) -> str:
     """The full report (report.md in the run directory; figures linked relative to it)."""
     return '\n\n'.join([
-        '# Experiment report', _setup_line(results, out, wall),
+        '# Experiment report', _setup_line(results, out),
         'All numbers are computed from the run\'s MCAP bags by `scripts/fl_bag analyze` '
         '(fl_sim.analysis); errors are of the true joint positions against the reference.',
         '## Targets', targets_table(results),
@@ -249,7 +255,7 @@ def report_markdown(results: Dict[str, dict], out: Path, wall: float) -> str:
     ]) + '\n'
 
 
-def readme_section(results: Dict[str, dict], out: Path, wall: float) -> str:
+def readme_section(results: Dict[str, dict], out: Path) -> str:
     """The README's results section; copies the figures it shows to docs/results."""
     if README_FIGURES.exists():
         shutil.rmtree(README_FIGURES)
@@ -262,7 +268,7 @@ def readme_section(results: Dict[str, dict], out: Path, wall: float) -> str:
                 shutil.copyfile(out / figure, target)
                 images.append(f'![{scenario} {Path(figure).stem}]({target.as_posix()})')
     return '\n\n'.join([
-        README_BEGIN, _setup_line(results, out, wall) + f' The full report with every figure is '
+        README_BEGIN, _setup_line(results, out) + f' The full report with every figure is '
         f'`{out}/report.md` of that run (with its bags; not committed).',
         targets_table(results), '**RMS position error, last window [mrad]**',
         joint_table(results, _last_rms),

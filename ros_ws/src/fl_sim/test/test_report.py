@@ -3,7 +3,7 @@
 import pytest
 
 from fl_sim.report import (README_BEGIN, README_END, cpu_bound, pingpong_ratio, replace_section,
-                           targets)
+                           scenarios_wall, targets)
 
 
 def metrics(rms, relative_error=0.05, rtf=0.5, late=0, recorder_drops=0, dataset=None, event=None,
@@ -53,6 +53,12 @@ def test_the_real_time_factor_is_put_against_the_ping_pong_ceiling_and_the_cpu_b
     assert found.measured.startswith('0.30 (slowest scenario, gp); 0.24× the ping-pong ceiling')
     assert '5.0 CPU s per sim s, which bounds it at 0.40 on 2 cores' in found.measured
     assert pingpong_ratio(metrics([1, 1, 1])) is None and cpu_bound(metrics([1, 1, 1])) is None
+
+
+def test_the_wall_time_is_the_scenarios_own_with_what_they_measured_around_the_graph():
+    results = {'a': metrics([1, 1, 1], graph={'wall_s': 40.0, 'scenario_wall_s': 55.0}),
+               'b': metrics([1, 1, 1], graph={'wall_s': 30.0})}   # recorded before scenario_wall_s
+    assert scenarios_wall(results) == 85.0
 
 
 def test_unusable_samples_are_not_drops_but_unpaired_parts_and_recorder_losses_are():
