@@ -10,6 +10,7 @@ real-time factor can be read against the ceiling of the same machine at the same
 """
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -64,11 +65,21 @@ def measure(seconds: float) -> dict:
     except subprocess.TimeoutExpired as error:
         raise RuntimeError(f'ping-pong: no answer within {error.timeout:.0f} s') from error
     finally:
-        echoing.terminate()
-        echoing.wait(10)
+        _stop(echoing)
     if out.returncode != 0:
         raise RuntimeError(f'ping-pong failed ({out.returncode}): {out.stderr.strip()[-500:]}')
     return json.loads(out.stdout)
+
+
+def _stop(process: subprocess.Popen, timeout: float = 5.0) -> None:
+    """SIGINT (what rclpy turns into a clean shutdown), SIGKILL if it is still alive ``timeout``
+    s later: an rclpy process can hang in its shutdown, and the echo has nothing left to write."""
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
 
 
 def main() -> None:
