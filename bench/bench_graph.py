@@ -27,6 +27,7 @@ from fl_learning.controller import LearningSettings
 from fl_sim import pingpong
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import LAYOUTS, GraphOptions, plant_alone, run_graph
+from fl_sim.report import cpu_per_process
 
 
 PUBLISH_CASES = ((0, 0), (1, 0), (0, 1), (2, 1))   # (readers in the process, in others)
@@ -87,7 +88,7 @@ def run(quick: bool) -> dict:
                 [[layout, r['real_time_factor'], steps_per_s[layout],
                   steps_per_s[layout] / ceiling['round_trips_per_s'],
                   r['real_time_factor'] / composed['real_time_factor'],
-                  ', '.join(f'{n} {c:.2f}' for n, c in r['cpu_s_per_sim_s'].items())]
+                  cpu_per_process(r['cpu_s_per_sim_s'])]
                  for layout, r in layouts.items()])
     print_table('ceilings', ['what', 'figure'],
                 [['bare rclpy ping-pong, round trips/s', ceiling['round_trips_per_s']],
@@ -106,7 +107,7 @@ def run(quick: bool) -> dict:
                 ['layout', 'deadline misses', 'late commands', 'RTF', 'CPU s / sim s'],
                 [[layout, f"{100 * r['deadline_miss_rate']:.1f} %", f"{100 * r['late_rate']:.1f} %",
                   r['real_time_factor'],
-                  ', '.join(f'{n} {c:.2f}' for n, c in r['cpu_s_per_sim_s'].items())]
+                  cpu_per_process(r['cpu_s_per_sim_s'])]
                  for layout, r in realtime.items()])
     return {'pingpong': ceiling, 'publish': publishing, 'in_process': composed, 'in_process_gp_off': composed_nominal,
             'lockstep': layouts,

@@ -197,16 +197,21 @@ def timing_table(results: Dict[str, dict]) -> str:
     rows = []
     for name, m in results.items():
         timing, graph, mpc = m['timing'], m['graph'], m['mpc']
-        cpu = ', '.join(f'{n} {c:.2f}' for n, c in graph['cpu_s_per_sim_s'].items())
         rows.append([name, f"{timing['real_time_factor']:.2f}", f"{graph['wall_s']:.0f}",
                      timing['plant']['commands_late'], dropped(m),
                      timing['plant']['steps_saturated'], 'yes' if timing['all_one_per_step'] else 'NO',
                      f"{mpc['solve_time_us']['p50']:.0f} / {mpc['solve_time_us']['p99']:.0f}",
-                     mpc['status'].get('FALLBACK', 0), cpu, _optional(pingpong_ratio(m)),
+                     mpc['status'].get('FALLBACK', 0), cpu_per_process(graph['cpu_s_per_sim_s']),
+                     _optional(pingpong_ratio(m)),
                      _optional(cpu_bound(m))])
     return _table(['scenario', 'RTF', 'wall [s]', 'late', 'dropped', 'saturated steps',
                    'one msg per step', 'MPC solve p50/p99 [µs]', 'MPC fallbacks',
                    'CPU s per sim s', '× ping-pong', 'CPU-bound RTF'], rows)
+
+
+def cpu_per_process(cpu_s_per_sim_s: Dict[str, float]) -> str:
+    """'process CPU, …': the CPU seconds each process used per sim second."""
+    return ', '.join(f'{name} {cpu:.2f}' for name, cpu in cpu_s_per_sim_s.items())
 
 
 def _optional(value: Optional[float]) -> str:
