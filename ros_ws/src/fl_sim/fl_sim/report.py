@@ -42,31 +42,36 @@ def tracking_ratios(results: Dict[str, dict], scenario: str = 'gp') -> Optional[
 
 
 def targets(results: Dict[str, dict]) -> List[Target]:
-    """The experiment issue's targets, checked on these results."""
+    """The experiment issue's targets, checked on these results; a target whose scenario was
+    not run is listed as not run."""
     found = []
     ratios = tracking_ratios(results)
+    tracking = ('tracking, gp vs nominal (last window)',
+                'RMS ≤ 10 % of nominal on every moving joint (stretch 2 %)')
     if ratios is not None:
         moving = _moving(results['gp'])
         worst = max(ratios[j] for j in moving)
         joint = results['gp']['joints'][max(moving, key=lambda j: ratios[j])]
-        found.append(Target('tracking, gp vs nominal (last window)',
-                            'RMS ≤ 10 % of nominal on every moving joint (stretch 2 %)',
-                            f'worst {100 * worst:.1f} % ({joint}); '
+        found.append(Target(*tracking, f'worst {100 * worst:.1f} % ({joint}); '
                             + ', '.join(f'{100 * ratios[j]:.1f}' for j in moving) + ' %',
                             worst <= 0.10))
+    else:
+        found.append(_not_run(*tracking, 'gp', 'nominal'))
+    compensation = ('GP compensation error (last window)', '≤ 10 % of the true mismatch torque RMS')
     if 'gp' in results:
         error = results['gp']['compensation']['last']['relative_error']
-        found.append(Target('GP compensation error (last window)',
-                            '≤ 10 % of the true mismatch torque RMS',
-                            f'{100 * error:.1f} %', error <= 0.10))
+        found.append(Target(*compensation, f'{100 * error:.1f} %', error <= 0.10))
+    else:
+        found.append(_not_run(*compensation, 'gp'))
+    payload = ('payload recovery', 'error within 2× its pre-payload level within 5 s of the step')
     if 'payload' in results:
         event = results['payload']['events'].get('payload_attached')
-        if event is not None:
-            recovery = event['recovery_time_s']
-            found.append(Target('payload recovery', 'error within 2× its pre-payload level '
-                                'within 5 s of the step',
-                                'not recovered' if recovery is None else f'{recovery:.2f} s',
-                                bool(event['recovered_within_5s'])))
+        recovery = None if event is None else event['recovery_time_s']
+        found.append(Target(*payload, 'no payload step in the bag' if event is None
+                            else 'not recovered' if recovery is None else f'{recovery:.2f} s',
+                            event is not None and bool(event['recovered_within_5s'])))
+    else:
+        found.append(_not_run(*payload, 'payload'))
     if results:
         slowest = min(results, key=lambda name: results[name]['timing']['real_time_factor'])
         rtf = results[slowest]['timing']['real_time_factor']
@@ -78,6 +83,10 @@ def targets(results: Dict[str, dict]) -> List[Target]:
         found.append(Target('late or dropped messages (lockstep)', '0',
                             f'{late} late, {drops} dropped', late == 0 and drops == 0))
     return found
+
+
+def _not_run(name: str, goal: str, *scenarios: str) -> Target:
+    return Target(name, goal, 'needs scenario ' + ' and '.join(scenarios), None)
 
 
 def pingpong_ratio(metrics: dict) -> Optional[float]:

@@ -44,6 +44,15 @@ def test_payload_recovery_and_real_time_factor():
     assert found['lockstep real-time factor'].met
 
 
+def test_targets_of_scenarios_not_run_are_listed_as_not_run():
+    found = by_name({'nominal': metrics([1, 1, 1])})
+    assert [t.met for t in found.values()] == [None, None, None, False, True]   # RTF 0.5
+    assert found['tracking'].measured == 'needs scenario gp and nominal'
+    assert found['payload recovery'].measured == 'needs scenario payload'
+    no_step = by_name({'payload': metrics([1, 1, 1])})['payload recovery']
+    assert no_step.met is False and no_step.measured == 'no payload step in the bag'
+
+
 def test_the_real_time_factor_is_put_against_the_ping_pong_ceiling_and_the_cpu_bound():
     graph = {'cores': 2, 'cpu_s_per_sim_s': {'a': 1.5, 'b': 3.5}, 'pingpong_round_trips_per_s': 1250.0}
     slow = metrics([1, 1, 1], rtf=0.3, graph=graph)
