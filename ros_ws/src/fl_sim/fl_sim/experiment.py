@@ -33,6 +33,7 @@ class Scenario:
 
 
 PINGPONG_SECONDS = 3.0     # the ping-pong ceiling measured before each scenario [s]
+QUICK = {'duration': 1.5, 'last': 0.5, 'ceiling': 1.0}   # --quick: the smoke version [s]
 PAYLOAD_MASS = 0.5          # [kg] at the flange, 5 cm along its z axis (2 kg saturates the wrist MPC)
 NOISE_POSITION = 1e-5       # σ [rad]: a 20-bit absolute encoder's quantisation step is 6e-6 rad
 NOISE_VELOCITY = 1e-3       # σ [rad/s]: the noise of a velocity estimated at 1 kHz from it
@@ -70,15 +71,16 @@ def scenarios(duration: float) -> Dict[str, Scenario]:
 
 
 def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, out: Path,
-                 last: float) -> dict:
-    """Run, record and analyse one scenario; its metrics (with the graph's own figures)."""
+                 last: float, ceiling_seconds: float = PINGPONG_SECONDS) -> dict:
+    """Run, record and analyse one scenario, after ``ceiling_seconds`` of ping-pong; its
+    metrics (with the graph's own figures)."""
     bag = out / f'{scenario.name}.mcap'
     options = GraphOptions(duration=duration, layout=layout, gp=scenario.gp, seed=seed, record=bag,
                            parameters=scenario.parameters, run_dir=out / 'logs' / scenario.name,
                            progress=True)
     print(f'experiment: {scenario.name}: {scenario.description}', flush=True)
     started = time.monotonic()
-    ceiling = pingpong.measure(PINGPONG_SECONDS)
+    ceiling = pingpong.measure(ceiling_seconds)
     result = run_graph(options)
     if result.exit_code != 0:
         raise RuntimeError(f'scenario {scenario.name} failed: {result.message}')
@@ -101,12 +103,13 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
 
 
 def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str, out: Path,
-                   last: float) -> Dict[str, dict]:
+                   last: float, ceiling_seconds: float = PINGPONG_SECONDS) -> Dict[str, dict]:
     out.mkdir(parents=True, exist_ok=True)
     table = scenarios(duration)
     results = {}
     for name in names:
-        results[name] = run_scenario(table[name], duration, seed, layout, out, last)
+        results[name] = run_scenario(table[name], duration, seed, layout, out, last,
+                                     ceiling_seconds)
         (out / 'metrics.json').write_text(json.dumps(results, indent=1))
     return results
 
@@ -117,13 +120,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--scenarios', nargs='+', choices=list(scenarios(1.0)),
                         default=list(scenarios(1.0)), help='default: all')
     parser.add_argument('--duration', type=float, help='sim seconds per scenario (default 20; '
-                        'quick 3)')
+                        f'quick {QUICK["duration"]:g})')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--last', type=float, help='the final window of the targets [s] '
-                        '(default 5; quick 1)')
+                        f'(default 5; quick {QUICK["last"]:g})')
     parser.add_argument('--layout', default='grouped', help='process layout (fl_graph --layout)')
     parser.add_argument('--quick', action='store_true',
-                        help='smoke version: 3 s per scenario (about 3 min here)')
+                        help='smoke version: every step of the job on short '
+                        'scenarios (too short for the targets)')
     parser.add_argument('--out', type=Path, help='default runs/<timestamp>')
     parser.add_argument('--readme', type=Path, help='README whose generated results section '
                         'to replace with this run\'s')
@@ -134,11 +138,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         results = json.loads((args.render / 'metrics.json').read_text())
         write_report(results, args.render, args.readme)
         return 0
-    duration = args.duration or (3.0 if args.quick else 20.0)
-    last = args.last or (1.0 if args.quick else 5.0)
+    duration = args.duration or (QUICK['duration'] if args.quick else 20.0)
+    last = args.last or (QUICK['last'] if args.quick else 5.0)
+    ceiling_seconds = QUICK['ceiling'] if args.quick else PINGPONG_SECONDS
     out = args.out or Path('runs') / time.strftime('%Y%m%d-%H%M%S')
     try:
-        results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last)
+        results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last,
+                                 ceiling_seconds)
     except RuntimeError as error:
         print(f'experiment: FAILED: {error}', file=sys.stderr)
         return 1
