@@ -12,8 +12,7 @@ tick it has and counts the ticks it skipped.
 """
 
 import sys
-import time
-from typing import Dict, Optional
+from typing import Dict
 
 import numpy as np
 from fl_msgs.msg import AccelerationCommand, ReferencePreview
