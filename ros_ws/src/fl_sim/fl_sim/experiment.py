@@ -2,7 +2,7 @@
 
 Every scenario runs the whole graph in lockstep on the paper's task (joints 1-6 sinusoids,
 joint 7 at rest; 20 % parameter deviation; viscous + Coulomb + Stribeck friction) with the same
-seed, recorded to its own MCAP bag; each bag is analysed from the bag alone (fl_sim.analysis);
+seed, recorded to its own MCAP bag; each bag is analysed from the bag alone (fl_sim.run_metrics);
 ``runs/<timestamp>/`` gets the bags, ``metrics.json``, the figures and ``report.md`` with the
 targets checked. ``--readme`` replaces the README's generated results section.
 """
@@ -18,10 +18,13 @@ from pathlib import Path
 from typing import Dict, Optional, Sequence
 
 from fl_learning.controller import LearningSettings
-from fl_sim import analysis, pingpong
+from fl_sim import pingpong
 from fl_sim.graph import GraphOptions, run_graph
 from fl_sim.payload import attach_time
+from fl_sim.recorded_run import load_run
 from fl_sim.report import readme_section, replace_section, report_markdown, scenarios_wall
+from fl_sim.run_figures import write_plots
+from fl_sim.run_metrics import analyze
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,9 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
     result = run_graph(options)
     if result.exit_code != 0:
         raise RuntimeError(f'scenario {scenario.name} failed: {result.message}')
-    run = analysis.load_run(bag)
-    metrics = analysis.analyze(run, last)
-    figures = analysis.write_plots(run, metrics, out / 'figures' / scenario.name)
+    run = load_run(bag)
+    metrics = analyze(run, last)
+    figures = write_plots(run, metrics, out / 'figures' / scenario.name)
     metrics['scenario'] = {'name': scenario.name, 'description': scenario.description,
                            'gp': scenario.gp, 'parameters': scenario.parameters, 'seed': seed}
     metrics['graph'] = {'layout': layout, 'finished': time.strftime('%Y-%m-%d %H:%M'),

@@ -1,4 +1,4 @@
-"""The experiment's report and README section, from the scenarios' metrics (fl_sim.analysis).
+"""The experiment's report and README section, from the scenarios' metrics (fl_sim.run_metrics).
 
 Nothing here measures: every number is read from the metrics of the bags, and every target of
 the experiment issue is checked against them (:func:`targets`).
@@ -257,7 +257,7 @@ def report_markdown(results: Dict[str, dict], out: Path) -> str:
     return '\n\n'.join([
         '# Experiment report', _setup_line(results, out),
         'All numbers are computed from the run\'s MCAP bags by `scripts/fl_bag analyze` '
-        '(fl_sim.analysis); errors are of the true joint positions against the reference.',
+        '(fl_sim.run_metrics); errors are of the true joint positions against the reference.',
         '## Targets', targets_table(results),
         '## Position error per joint [mrad]', '**RMS, last window**',
         joint_table(results, _last_rms), '**RMS, whole run**', joint_table(results, _whole_rms),

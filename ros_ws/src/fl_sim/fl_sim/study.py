@@ -15,7 +15,7 @@ compensates with the true mismatch (fl_sim.oracle): the floor of ρ for any lear
 a process pool; each is deterministic, so the table does not depend on the number of jobs.
 ``--encoder-noise`` runs every arm (nominal FL too) on noisy measurements; ``--payload`` attaches
 a payload at the flange of every arm during the run and adds, per run, the recovery of the
-tracking error after the step (fl_sim.analysis.step_response, the experiment's payload test).
+tracking error after the step (fl_sim.run_metrics.step_response, the experiment's payload test).
 Such studies have README sections of their own.
 
     scripts/fl_study --seeds 0 1 2 3 --variant oracle --variant default --variant coarse stride=10
@@ -34,14 +34,14 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from fl_learning.controller import LearningSettings
-from fl_sim.analysis import (MOVING_AMPLITUDE, RECOVERY_TARGET, amplitude, recovered_in_time,
-                             step_response)
 from fl_sim.composition import Composition, on_task, run_in_process
 from fl_sim.encoder import EncoderNoise
 from fl_sim.oracle import OracleCompensation
 from fl_sim.payload import FLANGE_COM, Payload, attach_time
 from fl_sim.plant import PlantConfig
 from fl_sim.report import replace_section
+from fl_sim.run_metrics import (MOVING_AMPLITUDE, RECOVERY_TARGET, amplitude, recovered_in_time,
+                                step_response)
 
 ORACLE = 'oracle'         # the variant compensating with the true mismatch
 

@@ -13,7 +13,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from fl_learning.robot_model import RobotModel
-from fl_sim.analysis import analyze, load_run, main
+from fl_sim.analysis import main
+from fl_sim.recorded_run import load_run
+from fl_sim.run_metrics import analyze
 from fl_sim.description import iiwa7_urdf
 from fl_sim.mcap_bag import (RECORDER_STATISTICS, BagWriter, TopicStatistics,
                              statistics_metadata)
