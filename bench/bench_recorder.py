@@ -49,7 +49,7 @@ def _messages(kind: str, count: int, seed: int) -> List[bytes]:
 
 
 def writer_costs(quick: bool) -> List[dict]:
-    from fl_sim.mcap_bag import BagWriter
+    from fl_sim.bag import BagWriter
 
     count = 20_000 if quick else 100_000
     rows = []
@@ -86,7 +86,7 @@ def writer_costs(quick: bool) -> List[dict]:
 
 
 def reader_costs(quick: bool) -> dict:
-    from fl_sim.mcap_bag import BagWriter, iter_messages, read_info, read_topics
+    from fl_sim.bag import BagWriter, iter_messages, read_info, read_topics
 
     count = 20_000 if quick else 100_000
     payloads = _messages('JointState', count, SEED + 1)
@@ -121,7 +121,7 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def end_to_end(quick: bool) -> List[dict]:
-    from fl_sim.mcap_bag import read_info
+    from fl_sim.bag import read_info
     from fl_sim.processes import NodeProcess, ros_arguments
 
     seconds = 3 if quick else 10

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from fl_sim import experiment
-from fl_sim.mcap_bag import read_info
+from fl_sim.bag import read_info
 
 pytestmark = pytest.mark.ros
 

@@ -21,9 +21,9 @@ import pytest
 from fl_learning.controller import LearningSettings
 from fl_mpc.reference import SinusoidalReference
 from fl_msgs.msg import AccelerationCommand
+from fl_sim.bag import read_info, read_topics
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import GraphOptions, run_graph
-from fl_sim.mcap_bag import read_info, read_topics
 from fl_sim.processes import child_pids
 from support import python_script
 from support.malformed import JOINTS, MALFORMED

@@ -20,8 +20,8 @@ from mcap.records import Chunk
 from mcap.stream_reader import breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
-from fl_sim.mcap_bag import (MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING_MSG, iter_messages,
-                             message_definition, read_info, read_topics)
+from fl_sim.bag import (MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING_MSG, iter_messages,
+                        message_definition, read_info, read_topics)
 from fl_sim.processes import ros_arguments
 from fl_sim.recorder_node import RecorderNode
 from support import python_script

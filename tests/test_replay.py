@@ -8,7 +8,7 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 
-from fl_sim.mcap_bag import BagWriter, OfferedQos, message_class
+from fl_sim.bag import BagWriter, OfferedQos, message_class
 from support import spin_until
 from support.graph_traffic import TrafficMessages, stamp_ns
 

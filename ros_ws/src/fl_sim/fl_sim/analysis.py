@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import List, Optional, Sequence
 
+from fl_sim.bag import BagError
 from fl_sim.bag_cli import _table
-from fl_sim.mcap_bag import BagError
 from fl_sim.recorded_run import load_run
 from fl_sim.run_figures import write_plots
 from fl_sim.run_metrics import RECOVERY_FACTOR, RECOVERY_TARGET, analyze

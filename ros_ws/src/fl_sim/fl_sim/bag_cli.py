@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-from fl_sim.mcap_bag import BagError, BagInfo, TopicInfo, read_info
+from fl_sim.bag import BagError, BagInfo, TopicInfo, read_info
 
 
 def _qos_summary(topic: TopicInfo) -> str:

@@ -16,8 +16,8 @@ from fl_learning.robot_model import RobotModel
 from fl_learning.topics import (ACCELERATION_COMMAND, APPLIED_COMMAND, DATASET_STATUS,
                                 GROUND_TRUTH, JOINT_STATES, LEARNER_STATUS, PLANT_STATUS,
                                 REFERENCE, ROBOT_DESCRIPTION, SAMPLES, TORQUE_COMMAND)
-from fl_sim.mcap_bag import (BagError, BagInfo, PathLike, TimedMessage, read_info,
-                             read_topics)
+from fl_sim.bag import (BagError, BagInfo, PathLike, TimedMessage, read_info,
+                        read_topics)
 
 REQUIRED_TOPICS = (JOINT_STATES, REFERENCE, TORQUE_COMMAND, GROUND_TRUTH, ROBOT_DESCRIPTION)
 OPTIONAL_TOPICS = (SAMPLES, APPLIED_COMMAND, ACCELERATION_COMMAND, LEARNER_STATUS, PLANT_STATUS,

@@ -4,7 +4,7 @@ Like ``ros2 bag record -a -s mcap``: topics are discovered periodically; each ge
 subscription (the recorder never deserialises) with the QoS its publishers offer (reliable and
 transient-local where all of them are, so latched topics such as /robot_description arrive) and a
 deep history (``queue_depth``) so bursts wait in the middleware instead of being dropped. The file
-layout is :mod:`fl_sim.mcap_bag`.
+layout is :mod:`fl_sim.bag`.
 
 Drops are counted per topic from the publishers' sequence numbers (a gap between consecutive
 numbers is a lost message; counted while a topic has one publisher) and from the middleware's
@@ -44,8 +44,8 @@ from rclpy.task import Future
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
-from fl_sim.mcap_bag import (COMPRESSIONS, RECORDER_STATISTICS, BagWriter, BagError, OfferedQos,
-                             TopicStatistics, message_class, statistics_metadata)
+from fl_sim.bag import (COMPRESSIONS, RECORDER_STATISTICS, BagWriter, BagError, OfferedQos,
+                        TopicStatistics, message_class, statistics_metadata)
 
 # Recorded only when listed in `topics`.
 ROS_INTERNAL_TOPICS = frozenset({'/rosout', '/parameter_events'})

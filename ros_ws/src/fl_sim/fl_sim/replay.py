@@ -23,8 +23,8 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from fl_learning import stop_request
-from fl_sim.mcap_bag import (BagInfo, OfferedQos, has_leading_stamp, iter_messages,
-                             message_class, read_info)
+from fl_sim.bag import (BagInfo, OfferedQos, has_leading_stamp, iter_messages,
+                        message_class, read_info)
 
 CLOCK_TOPIC = '/clock'
 SLEEP_SLICE_S = 0.1   # longest sleep between checks for a stop request

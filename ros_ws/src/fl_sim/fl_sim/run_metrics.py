@@ -13,7 +13,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from fl_learning.topics import DATASET_STATUS, JOINT_STATES, LEARNER_STATUS, PLANT_STATUS
 from fl_msgs.msg import AccelerationCommand
-from fl_sim.mcap_bag import BagError
+from fl_sim.bag import BagError
 from fl_sim.recorded_run import Run
 
 MOVING_AMPLITUDE = 1e-6   # [rad] a joint moves if its reference amplitude exceeds this

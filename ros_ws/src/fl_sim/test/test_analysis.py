@@ -14,11 +14,11 @@ from std_msgs.msg import String
 
 from fl_learning.robot_model import RobotModel
 from fl_sim.analysis import main
+from fl_sim.bag import (RECORDER_STATISTICS, BagWriter, TopicStatistics,
+                        statistics_metadata)
+from fl_sim.description import iiwa7_urdf
 from fl_sim.recorded_run import load_run
 from fl_sim.run_metrics import analyze
-from fl_sim.description import iiwa7_urdf
-from fl_sim.mcap_bag import (RECORDER_STATISTICS, BagWriter, TopicStatistics,
-                             statistics_metadata)
 
 WALL_START = 1_700_000_000_000_000_000  # [ns] log time of step 0; the wall clock runs 2x sim
 ORIGIN = 100.0                          # [s] sim time of step 0

@@ -2,9 +2,9 @@
 
 import json
 
+from fl_sim.bag import (RECORDER_STATISTICS, BagWriter, OfferedQos, TopicStatistics,
+                        statistics_metadata)
 from fl_sim.bag_cli import main
-from fl_sim.mcap_bag import (RECORDER_STATISTICS, BagWriter, OfferedQos, TopicStatistics,
-                             statistics_metadata)
 
 T0 = 1_700_000_000_000_000_000
 

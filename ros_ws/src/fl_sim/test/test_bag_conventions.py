@@ -9,8 +9,9 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from fl_sim.mcap_bag import (DURATION_INFINITE_NS, OfferedQos, leading_stamp_ns,
-                             qos_profiles_from_yaml, qos_profiles_to_yaml)
+from fl_learning.cdr import leading_stamp_ns
+from fl_sim.bag import (DURATION_INFINITE_NS, OfferedQos,
+                        qos_profiles_from_yaml, qos_profiles_to_yaml)
 from fl_sim.recorder_node import subscription_qos
 from fl_sim.replay import publisher_qos
 

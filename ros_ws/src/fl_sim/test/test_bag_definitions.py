@@ -7,9 +7,9 @@ import pytest
 from ament_index_python.packages import get_package_share_directory
 from mcap_ros2._dynamic import generate_dynamic
 
-from fl_sim.mcap_bag import (DEFINITION_SEPARATOR, SCHEMA_ENCODING_IDL, SCHEMA_ENCODING_MSG,
-                             DefinitionNotFound, first_field_type, has_leading_stamp,
-                             message_definition)
+from fl_sim.bag import (DEFINITION_SEPARATOR, SCHEMA_ENCODING_IDL, SCHEMA_ENCODING_MSG,
+                        DefinitionNotFound, first_field_type, has_leading_stamp,
+                        message_definition)
 
 GRAPH_TYPES = ['sensor_msgs/msg/JointState', 'rosgraph_msgs/msg/Clock', 'std_msgs/msg/String',
                'trajectory_msgs/msg/JointTrajectory', 'rcl_interfaces/msg/Log'] + [

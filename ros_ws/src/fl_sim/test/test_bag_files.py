@@ -12,9 +12,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from fl_sim.mcap_bag import (COMPRESSIONS, MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING_MSG,
-                             BagError, BagWriter, OfferedQos, RawMessage, iter_messages,
-                             message_definition, read_info, read_topics)
+from fl_sim.bag import (COMPRESSIONS, MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING_MSG,
+                        BagError, BagWriter, OfferedQos, RawMessage, iter_messages,
+                        message_definition, read_info, read_topics)
 
 T0 = 1_700_000_000_000_000_000  # [ns], log time of the first message
 LATCHED = OfferedQos(history='unknown', depth=0, durability='transient_local')

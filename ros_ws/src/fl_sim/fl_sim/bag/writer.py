@@ -1,0 +1,133 @@
+"""Writing a rosbag2-compatible MCAP file (:class:`BagWriter`), readable up to the last closed
+chunk if the process is killed."""
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from fl_learning.cdr import leading_stamp_ns
+
+from .conventions import MESSAGE_ENCODING, PROFILE, PathLike
+from .definitions import DefinitionNotFound, has_leading_stamp, message_definition
+from .qos import OfferedQos, qos_profiles_to_yaml
+
+LIBRARY = f'fl_sim.bag/0.1.0 {LIBRARY_IDENTIFIER}'
+COMPRESSIONS = {'none': CompressionType.NONE, 'lz4': CompressionType.LZ4,
+                'zstd': CompressionType.ZSTD}
+
+
+class _UnbufferedFile:
+    """A file the mcap writer writes to directly: each write reaches the operating system at
+    once, so a killed process loses only what the writer holds in memory (the open chunk)."""
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._position = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self._fd, view):]
+        self._position += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._position
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        os.close(self._fd)
+
+
+@dataclass
+class _WriterTopic:
+    channel_id: int
+    stamped: bool
+
+
+class BagWriter:
+    """Writes a rosbag2-compatible MCAP file. Never overwrites: the path must not exist.
+
+    ``chunk_size`` [bytes, uncompressed] closes a chunk once exceeded; ``compression`` is one of
+    ``none``, ``lz4``, ``zstd``. ``definition`` maps a type name to ``(encoding, text)``
+    (default :func:`message_definition`).
+    """
+
+    def __init__(self, path: PathLike, chunk_size: int = 1 << 20, compression: str = 'zstd',
+                 library: str = LIBRARY,
+                 definition: Callable[[str], Tuple[str, str]] = message_definition) -> None:
+        if compression not in COMPRESSIONS:
+            raise ValueError(f'compression {compression!r} is not one of {sorted(COMPRESSIONS)}')
+        if chunk_size <= 0:
+            raise ValueError(f'chunk_size must be positive, got {chunk_size}')
+        self.path = Path(path)
+        self._file = _UnbufferedFile(self.path)
+        self._writer = Writer(self._file, chunk_size=chunk_size,
+                              compression=COMPRESSIONS[compression])
+        self._writer.start(profile=PROFILE, library=library)
+        self._definition = definition
+        self._schemas: Dict[str, Tuple[int, bool]] = {}  # type -> (schema id, stamped)
+        self._topics: Dict[str, _WriterTopic] = {}
+        self._channels: List[_WriterTopic] = []
+        self._closed = False
+
+    def add_topic(self, topic: str, type_name: str, offered_qos: Sequence[OfferedQos] = (),
+                  type_hash: str = '') -> int:
+        """Register a topic (and its type's schema, once per type); returns the channel id."""
+        if topic in self._topics:
+            raise ValueError(f'topic {topic} is already in the bag')
+        if type_name not in self._schemas:
+            try:
+                encoding, text = self._definition(type_name)
+            except DefinitionNotFound:
+                encoding, text = '', ''  # no definition installed: type name only
+            schema_id = self._writer.register_schema(type_name, encoding, text.encode('utf-8'))
+            self._schemas[type_name] = (schema_id, has_leading_stamp(type_name, text))
+        schema_id, stamped = self._schemas[type_name]
+        channel_id = self._writer.register_channel(
+            topic, MESSAGE_ENCODING, schema_id,
+            {'offered_qos_profiles': qos_profiles_to_yaml(offered_qos),
+             'topic_type_hash': type_hash})
+        entry = _WriterTopic(channel_id, stamped)
+        self._topics[topic] = entry
+        self._channels.append(entry)
+        return channel_id
+
+    def write(self, channel_id: int, log_time_ns: int, data: bytes,
+              publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
+        """Append one CDR message. ``publish_time_ns`` None: the message's leading stamp where
+        its type has one (see :func:`has_leading_stamp`), else ``log_time_ns``."""
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+            if self._channels[channel_id - 1].stamped:
+                stamp = leading_stamp_ns(data)
+                if stamp is not None:
+                    publish_time_ns = stamp
+        self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
+
+    def flush(self) -> None:
+        """Close the open chunk and hand everything to the operating system."""
+        self._writer.flush()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._writer.add_metadata(name, dict(data))
+
+    def close(self) -> None:
+        """Write the last chunk, the summary and the footer; idempotent."""
+        if not self._closed:
+            self._closed = True
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+
+    def __enter__(self) -> 'BagWriter':
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
