@@ -181,29 +181,63 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
             assert f'rejected {topic} (' in logs[node], f'{node} did not report {topic}'
 
 
-def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
-    bag, output = tmp_path / 'killed.mcap', tmp_path / 'fl_graph.out'
+def start_graph(tmp_path: Path, name: str, *arguments: str, until: str = 'starting the plant'):
+    """An fl_graph process with ``arguments`` and its output file, once ``until`` is in it."""
+    output = tmp_path / f'{name}.out'
     with open(output, 'w') as out:
-        graph = subprocess.Popen([sys.executable, '-m', 'fl_sim.graph', '--duration', '60',
-                                  '--record', str(bag), '--run-dir', str(tmp_path / 'run')],
+        graph = subprocess.Popen([sys.executable, '-m', 'fl_sim.graph', '--run-dir',
+                                  str(tmp_path / name), *arguments],
                                  stdout=out, stderr=subprocess.STDOUT)
-        try:
-            deadline = time.monotonic() + 90
-            while 'sim ' not in output.read_text() and time.monotonic() < deadline:
-                assert graph.poll() is None, output.read_text()
-                time.sleep(0.2)
-            dataset = [pid for pid in child_pids(graph.pid)
-                       if 'fl_learning/dataset' in Path(f'/proc/{pid}/cmdline').read_text()]
-            assert len(dataset) == 1, output.read_text()
-            os.kill(dataset[0], signal.SIGKILL)
-            code = graph.wait(60)
-        finally:
-            if graph.poll() is None:
-                graph.kill()
+    deadline = time.monotonic() + 90
+    while until not in output.read_text() and time.monotonic() < deadline:
+        assert graph.poll() is None, output.read_text()
+        time.sleep(0.2)
+    return graph, output
+
+
+def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
+    bag = tmp_path / 'killed.mcap'
+    graph, output = start_graph(tmp_path, 'run', '--duration', '60', '--record', str(bag),
+                                until='sim ')
+    try:
+        dataset = [pid for pid in child_pids(graph.pid)
+                   if 'fl_learning/dataset' in Path(f'/proc/{pid}/cmdline').read_text()]
+        assert len(dataset) == 1, output.read_text()
+        os.kill(dataset[0], signal.SIGKILL)
+        code = graph.wait(60)
+    finally:
+        if graph.poll() is None:
+            graph.kill()
     text = output.read_text()
     assert code != 0 and 'FAILED: dataset died' in text, text
     info = read_info(bag)
     assert info.finished and info.message_counts['/joint_states'] > 100
+
+
+def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(tmp_path, processes,
+                                                                            ros_domain):
+    stray = processes('fl_sim', 'plant')
+    assert stray.wait_for_log('plant ready', 60), stray.log()
+    result = run_graph(GraphOptions(duration=1.0, gp='none', run_dir=tmp_path, progress=False))
+    assert result.exit_code == 1 and result.failed_node == 'fl_graph'
+    assert result.message == (f'another graph is on ROS_DOMAIN_ID {ros_domain} (publishers '
+                              '/joint_states: plant ×1, /fl_sim/applied_command: plant ×1): give '
+                              'each run a domain of its own')
+    assert result.logs == {} and result.plant_status is None   # nothing started, nothing read
+
+
+def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
+    first, output = start_graph(tmp_path, 'first', '--duration', '60', '--gp', 'off',
+                                '--layout', 'grouped')
+    try:
+        processes('fl_sim', 'plant', ['--ros-args', '-p', 'use_sim_time:=true'])
+        code = first.wait(60)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    text = output.read_text()
+    assert code == 1 and 'FAILED: another graph is on ROS_DOMAIN_ID' in text, text
+    assert '/joint_states: plant ×2' in text
 
 
 def test_realtime_needs_the_plant_in_a_process_of_its_own(tmp_path):

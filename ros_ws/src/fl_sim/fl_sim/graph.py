@@ -8,6 +8,13 @@ Progress (sim time, real-time factor, samples, active-set size) comes from the s
 When the plant reports ``finished`` every process gets SIGINT, the recorder's last, so the bag is
 complete. A node that exits early or non-zero stops the run: the others are stopped, the
 recorder finishes its file, and the result names the node and shows the end of its log.
+
+One graph per ROS domain: the loop's topics of two graphs on one domain mix, and each corrupts
+the other's run. Before starting anything the probe looks for the loop's publishers (the plant on
+``/joint_states``, the controller on ``/fl/torque_command``, …) for ``DISCOVERY_WAIT`` s and
+refuses to start if it finds one. Discovery can take longer on a loaded machine, so from
+start-up to the end of the run a graph also fails as soon as any of them is there twice
+(``Graph.intruders``): then both runs stop. The message names the domain and the publishers.
 """
 
 import argparse
@@ -56,6 +63,9 @@ def plant_alone(layout: str) -> bool:
     return ('plant',) in LAYOUTS[layout]
 
 
+DISCOVERY_WAIT = 2.0   # [s] to discover another graph's publishers before starting this one
+                       # (1.3-2.1 s measured beside a running graph on 2 cores)
+
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without.
 WIRING = {
     topics.JOINT_STATES: (('plant',), ('controller', 'dataset', 'mpc', 'reference')),
@@ -93,7 +103,7 @@ class GraphResult:
     sim_time: float
     bag: Optional[Path]
     logs: Dict[str, Path]
-    failed_node: Optional[str] = None
+    failed_node: Optional[str] = None   # its process label, or 'fl_graph' (domain not its own)
     cpu_seconds: Dict[str, float] = field(default_factory=dict)   # per node, during the run
     plant_status: Optional[PlantStatus] = None                    # the last one received
 
@@ -142,15 +152,18 @@ class Graph:
         self.node = rclpy.create_node('fl_graph', context=self.context)
         self.plant_status: Optional[PlantStatus] = None
         self.learner_status: Optional[LearnerStatus] = None
-        self.node.create_subscription(PlantStatus, topics.PLANT_STATUS,
-                                      lambda m: setattr(self, 'plant_status', m), qos.STATUS)
-        self.node.create_subscription(LearnerStatus, topics.LEARNER_STATUS,
-                                      lambda m: setattr(self, 'learner_status', m), qos.STATUS)
         self.start_client = self.node.create_client(Trigger, '/plant/start',
                                                     qos_profile=qos_profile_system_default)
         self.processes: Dict[str, NodeProcess] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def watch(self) -> None:
+        """Follow the plant's and the learner's status (once the domain is known to be ours)."""
+        self.node.create_subscription(PlantStatus, topics.PLANT_STATUS,
+                                      lambda m: setattr(self, 'plant_status', m), qos.STATUS)
+        self.node.create_subscription(LearnerStatus, topics.LEARNER_STATUS,
+                                      lambda m: setattr(self, 'learner_status', m), qos.STATUS)
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -194,6 +207,31 @@ class Graph:
                         {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}):
                     missing.append(f'{topic}: subscriber recorder')
         return missing
+
+    def intruders(self, ours: int) -> List[str]:
+        """'topic: node ×n' for each loop publisher on the domain more than ``ours`` times (0
+        before this graph's nodes start, 1 after): another graph's (empty: none)."""
+        found = []
+        for topic, (publishers, _) in WIRING.items():
+            names = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
+            found += [f'{topic}: {name} ×{names.count(name)}' for name in publishers
+                      if names.count(name) > ours]
+        return found
+
+    def discover_intruders(self, seconds: float) -> List[str]:
+        """:meth:`intruders` before this graph starts, as soon as discovery shows one, within
+        ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.spin(0.1)
+            found = self.intruders(ours=0)
+            if found:
+                return found
+        return []
+
+    def occupied(self, intruders: List[str]) -> str:
+        return (f'another graph is on ROS_DOMAIN_ID {self.context.get_domain_id()} (publishers '
+                f'{", ".join(intruders)}): give each run a domain of its own')
 
     def call_start(self, timeout: float) -> bool:
         if not self.start_client.wait_for_service(timeout_sec=timeout):
@@ -250,7 +288,12 @@ def run_graph(options: GraphOptions) -> GraphResult:
     message = ''
     wall, cpu = 0.0, {}
     try:
-        if recorder_alone:   # first, so that it is subscribed before anything is published
+        intruders = graph.discover_intruders(DISCOVERY_WAIT)
+        if intruders:
+            failure, message = 'fl_graph', graph.occupied(intruders)
+        else:
+            graph.watch()
+        if failure is None and recorder_alone:   # first: subscribed before anything is published
             graph.start(('recorder',), params_file)
             if not graph.processes['recorder'].wait_for_log('writing', options.start_timeout):
                 failure = 'recorder'
@@ -286,11 +329,11 @@ def run_graph(options: GraphOptions) -> GraphResult:
             message = f'{failure} exited with status {bad[failure]} on shutdown'
     if failure is not None:
         process = graph.processes.get(failure)
-        tail = process.log()[-3000:] if process is not None else ''
-        code = process.returncode if process is not None else None
-        message = message or f'{failure} died (exit status {code})'
-        return GraphResult(1, f'{message}\n--- last lines of {failure}.log ---\n{tail}', wall, sim,
-                           options.record, logs, failure, cpu, graph.plant_status)
+        if process is not None:
+            message = message or f'{failure} died (exit status {process.returncode})'
+            message += f'\n--- last lines of {failure}.log ---\n{process.log()[-3000:]}'
+        return GraphResult(1, message, wall, sim, options.record, logs, failure, cpu,
+                           graph.plant_status)
     return GraphResult(0, f'finished {sim:.3f} s of sim time in {wall:.1f} s '
                           f'(real-time factor {sim / wall if wall else 0:.3f}); CPU per sim second: '
                           + ', '.join(f'{n} {c / sim:.2f} s' for n, c in cpu.items() if sim > 0),
@@ -304,6 +347,9 @@ def _wait_until_wired(graph: Graph, timeout: float):
         dead = graph.dead()
         if dead is not None:
             return dead, f'{dead} exited during start-up'
+        intruders = graph.intruders(ours=1)
+        if intruders:
+            return 'fl_graph', graph.occupied(intruders)
         missing = graph.wired()
         if not missing:
             graph.spin(0.3)   # let discovery finish matching what the graph already shows
@@ -319,6 +365,9 @@ def _supervise(graph: Graph, options: GraphOptions, wall_timeout: float):
         dead = graph.dead()
         if dead is not None:
             return dead, f'{dead} died (exit status {graph.processes[dead].returncode})'
+        intruders = graph.intruders(ours=1)
+        if intruders:
+            return 'fl_graph', graph.occupied(intruders)
         status = graph.plant_status
         if status is not None and status.finished:
             _report(graph, options, started)
