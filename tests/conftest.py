@@ -38,7 +38,6 @@ def processes(tmp_path):
         process.stop(timeout=5.0)
 
 
-
 @pytest.fixture(scope='module')
 def module_domain():
     """A ROS_DOMAIN_ID for graph runs shared by the tests of a module (set in the environment

@@ -34,8 +34,8 @@ def test_every_scenario_has_a_finished_bag_with_every_step_and_nothing_lost(run)
         assert timing['plant']['commands_late'] == 0
         assert sum(timing['recorder']['drops'].values()) == 0
         assert m['graph']['pingpong_round_trips_per_s'] > 0.0
-        assert 0.0 < m['graph']['real_time_factor'] == pytest.approx(timing['real_time_factor'],
-                                                                      rel=0.2)
+        rtf = m['graph']['real_time_factor']
+        assert 0.0 < rtf == pytest.approx(timing['real_time_factor'], rel=0.2)
 
 
 def test_the_payload_step_is_found_in_the_bag_where_the_scenario_put_it(run):

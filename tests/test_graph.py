@@ -214,8 +214,8 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     assert info.finished and info.message_counts['/joint_states'] > 100
 
 
-def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(tmp_path, processes,
-                                                                            ros_domain):
+def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
+        tmp_path, processes, ros_domain):
     stray = processes('fl_sim', 'plant')
     assert stray.wait_for_log('plant ready', 60), stray.log()
     result = run_graph(GraphOptions(duration=1.0, gp='none', run_dir=tmp_path, progress=False))

@@ -65,4 +65,3 @@ def learning_target(model: RobotModel, q: np.ndarray, qdd_desired: np.ndarray, q
     difference = (finite_vector('qdd_desired', qdd_desired, model.n)
                   - finite_vector('qdd_gramian', qdd_gramian, model.n))
     return model.mass_matrix(q) @ difference + finite_vector('compensation', compensation, model.n)
-

@@ -93,4 +93,3 @@ class FitScheduler:
         outcome, self._outcome = self._outcome, None
         learner.apply_fit(outcome)
         return True
-

@@ -135,8 +135,8 @@ class Wire:
             values = {'header.stamp': stamp_ns(msg.header.stamp), 'position': msg.position,
                       'velocity': msg.velocity}
         return State(values['header.stamp'],
-                            finite_vector('JointState.position', values['position'], self.n),
-                            finite_vector('JointState.velocity', values['velocity'], self.n))
+                     finite_vector('JointState.position', values['position'], self.n),
+                     finite_vector('JointState.velocity', values['velocity'], self.n))
 
     def read_torque(self, data: bytes) -> TorqueReading:
         values, msg = self.torque_command.read(data)
@@ -176,8 +176,8 @@ class Wire:
                       'command_stamp': stamp_ns(msg.command_stamp), 'hold': msg.hold,
                       'saturated': msg.saturated}
         return Applied(values['header.stamp'],
-                              None if values['hold'] else values['command_stamp'],
-                              bool(values['saturated']))
+                       None if values['hold'] else values['command_stamp'],
+                       bool(values['saturated']))
 
     def read_plan(self, data: bytes) -> PlanReading:
         values, msg = self.plan.read(data)

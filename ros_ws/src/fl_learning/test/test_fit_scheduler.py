@@ -104,4 +104,3 @@ def test_a_detected_change_is_fitted_beyond_max_fits():
     learner, scheduler, _ = change_schedule(None, max_fits=1)
     assert learner.counters.changes == 1
     assert scheduler.started == 1 and learner.counters.fits == 2
-

@@ -12,7 +12,6 @@ from threadpoolctl import threadpool_limits
 from fl_learning.gp import ExactGP, Hyperparameters, SparseConfig, SparseOnlineGP
 
 
-
 @pytest.fixture(autouse=True)
 def single_blas_thread():
     with threadpool_limits(1):

@@ -57,14 +57,14 @@ LAYOUTS = {
 }
 
 
-
 def plant_alone(layout: str) -> bool:
     """The layout runs the plant in a process of its own (what realtime mode needs)."""
     return ('plant',) in LAYOUTS[layout]
 
 
-DISCOVERY_WAIT = 2.0   # [s] to discover another graph's publishers before starting this one
-                       # (1.3-2.1 s measured beside a running graph on 2 cores)
+# [s] to discover another graph's publishers before starting this one (1.3-2.1 s measured beside
+# a running graph on 2 cores)
+DISCOVERY_WAIT = 2.0
 
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without.
 WIRING = {

@@ -59,8 +59,7 @@ class Run:
     payload_attached: np.ndarray  # (K,) bool, False where no ground truth
     qdd_desired: np.ndarray       # (K, n) q̈_d of the torque command [rad/s²]
     compensation: np.ndarray      # (K, n) GP compensation f of the torque command [N m]
-    qdd_gramian: np.ndarray       # (K, n) q̈_g of the usable learning samples, at the last step of
-                                  # their window [rad/s²]
+    qdd_gramian: np.ndarray       # (K, n) q̈_g of the usable samples, at their window's end [rad/s²]
     sample_window: int            # transitions per learning sample (the dataset's sample_window)
     unusable_samples: Mapping[str, int]  # reason -> count of samples marked unusable
     tip_frame: str

@@ -157,8 +157,8 @@ def joint_table(results: Dict[str, dict], measure: Callable[[dict], Sequence[flo
     joints = next(iter(results.values()))['joints']
     rows = [[name, *_numbers(measure(m), 1e3)] for name, m in results.items()]
     if with_ratio and 'gp' in results and 'nominal' in results:
-        ratios = [a / b if b else float('nan') for a, b in zip(measure(results['gp']),
-                                                                  measure(results['nominal']))]
+        ratios = [a / b if b else float('nan')
+                  for a, b in zip(measure(results['gp']), measure(results['nominal']))]
         rows.append(['gp / nominal [%]', *_numbers(ratios, 100.0, 2)])
     return _table(['scenario', *[j.replace('iiwa_', '') for j in joints]], rows)
 
@@ -225,7 +225,6 @@ def cpu_per_process(cpu_s_per_sim_s: Dict[str, float]) -> str:
 
 def _optional(value: Optional[float]) -> str:
     return '–' if value is None else f'{value:.2f}'
-
 
 
 def scenarios_wall(results: Dict[str, dict]) -> float:

@@ -152,7 +152,7 @@ def study(variants: Dict[str, LearningSettings], seeds: Sequence[int], duration:
         for seed in seeds:
             rho = ratios(results[name, seed], results['nominal', seed])
             per_seed[str(seed)] = {'ratios': rho.tolist(), 'worst': float(rho.max()),
-                              'compensation_error': results[name, seed].compensation_error}
+                                   'compensation_error': results[name, seed].compensation_error}
             if payload is not None:
                 per_seed[str(seed)]['recovery_s'] = results[name, seed].recovery['recovery_time_s']
         worst = np.array([entry['worst'] for entry in per_seed.values()])

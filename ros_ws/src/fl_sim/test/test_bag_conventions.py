@@ -35,7 +35,7 @@ def test_stamp_read_from_big_endian_cdr():
     b'\x00\x01\x00\x00' + struct.pack('<iI', 1, 2)[:7],        # too short
     b'\x00\x11\x00\x00' + struct.pack('<iI', 1, 2),             # unknown encapsulation
     b'\x00\x01\x00\x00' + struct.pack('<iI', -1, 2),            # before the epoch
-    b'\x00\x01\x00\x00' + struct.pack('<iI', 1, 1_000_000_000), # nanosec not normalised
+    b'\x00\x01\x00\x00' + struct.pack('<iI', 1, 1_000_000_000),  # nanosec not normalised
 ])
 def test_unusable_stamps_give_none(data):
     assert leading_stamp_ns(data) is None
