@@ -2,8 +2,10 @@
 
 * ceiling 1 — a bare rclpy ping-pong between two processes (fl_sim.pingpong): a lockstep step
   needs at least one such round trip (state → controller → torque), so steps/s ≤ round trips/s;
-* ceiling 2 — the in-process composition of the same modules (fl_sim.composition), no ROS;
-  also with the GP off: what the plant, FL law, MPC and dataset cost without messages or GP;
+* ceiling 2 — the in-process composition of the same modules (fl_sim.composition), no ROS, one
+  thread; also without hyperparameter fits (the graph runs them in a worker process) and with
+  the GP off (the plant, FL law, MPC and dataset alone). Its CPU per step bounds the real-time
+  factor on this machine's cores even with messages that cost nothing;
 * what one publish costs by where its readers are (bench.publish): the loop's largest single
   cost; in the grouped layout each of the loop process's messages has a reader, the recorder,
   in the other process;
@@ -46,11 +48,17 @@ def publish_costs() -> List[dict]:
     return rows
 
 
+IN_PROCESS = {'GP on': LearningSettings(), 'GP on, no fits': LearningSettings(first_fit_at=0.0),
+              'GP off': LearningSettings(gp='none')}
+
+
 def in_process(seconds: float, learning: LearningSettings = LearningSettings()) -> dict:
-    started = time.perf_counter()
+    """The composition for ``seconds`` of sim time: its RTF, and its CPU per step (one thread)."""
+    started, cpu = time.perf_counter(), time.process_time()
     run_in_process(Composition(learning=learning), round(seconds * 1000))
-    wall = time.perf_counter() - started
-    return {'sim_s': seconds, 'wall_s': wall, 'real_time_factor': seconds / wall}
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu
+    return {'sim_s': seconds, 'wall_s': wall, 'real_time_factor': seconds / wall,
+            'cpu_ms_per_step': cpu / seconds, 'bound_on_cores': os.cpu_count() * seconds / cpu}
 
 
 def graph(directory: Path, seconds: float, mode: str = 'lockstep', layout: str = 'separate',
@@ -75,8 +83,8 @@ def run(quick: bool) -> dict:
         directory = Path(tmp)
         ceiling = pingpong.measure(3.0 if quick else 10.0)
         publishing = publish_costs()
-        composed = in_process(seconds)
-        composed_nominal = in_process(seconds, LearningSettings(gp='none'))
+        alone = {name: in_process(seconds, learning) for name, learning in IN_PROCESS.items()}
+        composed = alone['GP on']
         layouts = {layout: graph(directory, seconds, layout=layout) for layout in LAYOUTS}
         # Not recorded: on 2 cores the recorder of a realtime run falls behind, and its backlog
         # would be the measurement (tests/test_graph.py checks that drops are counted).
@@ -92,14 +100,17 @@ def run(quick: bool) -> dict:
                  for layout, r in layouts.items()])
     print_table('ceilings', ['what', 'figure'],
                 [['bare rclpy ping-pong, round trips/s', ceiling['round_trips_per_s']],
-                 ['in-process composition, RTF', composed['real_time_factor']],
-                 ['in-process composition, GP off, RTF', composed_nominal['real_time_factor']]])
-    alone = publishing[0]['p50_us']
+                 ['in-process composition, RTF', composed['real_time_factor']]])
+    print_table(f'the modules alone (in-process composition, one thread, {seconds:g} s)',
+                ['learning', 'RTF', 'CPU ms per step', f'RTF bound on {os.cpu_count()} cores'],
+                [[name, r['real_time_factor'], r['cpu_ms_per_step'], r['bound_on_cores']]
+                 for name, r in alone.items()])
+    no_reader = publishing[0]['p50_us']
     print_table('one publish (7-joint JointState, loop QoS) by where its readers are',
                 ['readers in the process', 'in other processes', 'p50 [µs]', 'p99 [µs]',
                  'x no reader (p50)'],
                 [[r['local_readers'], r['remote_readers'], r['p50_us'], r['p99_us'],
-                  r['p50_us'] / alone] for r in publishing])
+                  r['p50_us'] / no_reader] for r in publishing])
     for r in realtime.values():
         r['deadline_miss_rate'] = r['deadline_misses'] / max(r['steps'], 1)
         r['late_rate'] = r['commands_late'] / max(r['steps'], 1)
@@ -109,8 +120,7 @@ def run(quick: bool) -> dict:
                   r['real_time_factor'],
                   cpu_per_process(r['cpu_s_per_sim_s'])]
                  for layout, r in realtime.items()])
-    return {'pingpong': ceiling, 'publish': publishing, 'in_process': composed, 'in_process_gp_off': composed_nominal,
-            'lockstep': layouts,
+    return {'pingpong': ceiling, 'publish': publishing, 'in_process': alone, 'lockstep': layouts,
             'ratios': {layout: {'to_pingpong': steps_per_s[layout] / ceiling['round_trips_per_s'],
                                 'to_in_process': layouts[layout]['real_time_factor']
                                 / composed['real_time_factor']} for layout in layouts},
