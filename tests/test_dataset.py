@@ -9,6 +9,7 @@ from typing import Dict, List
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
 from fl_msgs.msg import AppliedCommand, DatasetStatus, LearningSample, TorqueCommand
 from sensor_msgs.msg import JointState
@@ -129,3 +130,21 @@ def test_a_stop_requested_while_the_last_state_waits_still_publishes_its_sample(
     assert spin_until(ros_node, lambda: len(feed.samples) == steps, 10.0), process.log()
     assert process.popen.wait(10.0) == 0, process.log()
     assert stamp_of(feed.samples[-1]) == (steps - 1) * PERIOD_NS and feed.samples[-1].usable
+
+
+def test_two_publishers_of_one_node_name_on_an_input_are_warned_about(processes, ros_node,
+                                                                      tmp_path):
+    """Two nodes named plant publishing /joint_states (as two graphs on one domain would): the
+    dataset warns once, names the topic and the node, and goes on."""
+    process, _ = start_dataset(processes, ros_node, tmp_path, 1, window=1)
+    twins = [rclpy.create_node('plant', context=ros_node.context) for _ in range(2)]
+    try:
+        for twin in twins:
+            twin.create_publisher(JointState, topics.JOINT_STATES, qos.LOOP)
+        assert spin_until(ros_node, lambda: 'plant more than once' in process.log(), 15.0), \
+            process.log()
+        assert process.log().count('/joint_states has 3 publishers, plant more than once') == 1
+        assert process.alive(), process.log()
+    finally:
+        for twin in twins:
+            twin.destroy_node()

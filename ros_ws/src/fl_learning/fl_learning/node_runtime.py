@@ -7,6 +7,11 @@ may define ``check()``, called about every ``CHECK_PERIOD`` seconds between call
 a peer that stopped answering (it raises :class:`PeerTimeout`), and ``exclusive_loop()``, a loop
 of its own that needs the process to itself (the realtime plant's wall-clock schedule).
 
+Every ``TWIN_CHECK_PERIOD`` the runtime also looks at the publishers of each topic a node takes:
+two of one node name are two instances of one node (two graphs on one ROS domain, a node
+started twice), whose messages both arrive. That is warned about, once per topic and count
+(:class:`TwinPublishers`); the node keeps running, and its input checks stay what they are.
+
 SIGINT/SIGTERM only request a stop (:mod:`fl_learning.stop_request`): the loop ends between two
 callbacks, serves what has already arrived (up to ``DRAIN_TIMEOUT``), then destroys the nodes and
 shuts the context down, in that order. A lockstep run's last state is answered and its last
@@ -14,7 +19,7 @@ sample published even when the stop comes right after the plant's last step.
 """
 
 import time
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -25,6 +30,7 @@ from fl_learning import stop_request
 from fl_learning.event_loop import EventLoop
 
 CHECK_PERIOD = 0.1   # s, wall clock
+TWIN_CHECK_PERIOD = 1.0  # s, wall clock
 DRAIN_TIMEOUT = 1.0  # s: the longest a stopping process serves what has arrived
 
 
@@ -56,6 +62,25 @@ class Watchdog:
     def check(self) -> None:
         if self._since is not None and time.monotonic() - self._since > self.timeout:
             raise PeerTimeout(f'{self._what()} within {self.timeout:g} s')
+
+
+class TwinPublishers:
+    """Warns when a topic ``node`` takes has two publishers of one node name (module docstring)."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self._warned: Dict[str, int] = {}   # topic -> publisher count last warned about
+
+    def check(self) -> None:
+        for topic in sorted({subscription.topic_name for subscription in self.node.subscriptions}):
+            names = [info.node_name for info in self.node.get_publishers_info_by_topic(topic)]
+            twins = sorted({name for name in names if names.count(name) > 1})
+            if twins and self._warned.get(topic) != len(names):
+                self.node.get_logger().warning(
+                    f'{topic} has {len(names)} publishers, {", ".join(twins)} more than once: two '
+                    f'instances of a node on ROS_DOMAIN_ID {self.node.context.get_domain_id()}? '
+                    'Messages of both arrive here')
+            self._warned[topic] = len(names) if twins else 0
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]] = None) -> int:
@@ -97,11 +122,17 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]]
 def _spin(nodes: Sequence[Node]) -> None:
     loop = EventLoop(nodes)
     checks = [n.check for n in nodes if hasattr(n, 'check')]
+    twins = [TwinPublishers(n) for n in nodes]
+    next_twin_check = time.monotonic()
     try:
         while loop.ok():
             loop.spin_for(CHECK_PERIOD)
             for check in checks:
                 check()
+            if time.monotonic() >= next_twin_check:
+                next_twin_check += TWIN_CHECK_PERIOD
+                for twin in twins:
+                    twin.check()
         loop.drain(DRAIN_TIMEOUT)
     finally:
         loop.destroy()
