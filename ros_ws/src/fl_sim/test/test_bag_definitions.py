@@ -9,7 +9,7 @@ from mcap_ros2._dynamic import generate_dynamic
 
 from fl_sim.bag import (DEFINITION_SEPARATOR, SCHEMA_ENCODING_IDL, SCHEMA_ENCODING_MSG,
                         DefinitionNotFound, first_field_type, has_leading_stamp,
-                        message_definition)
+                        message_class, message_definition, split_type_name)
 
 GRAPH_TYPES = ['sensor_msgs/msg/JointState', 'rosgraph_msgs/msg/Clock', 'std_msgs/msg/String',
                'trajectory_msgs/msg/JointTrajectory', 'rcl_interfaces/msg/Log'] + [
@@ -25,6 +25,25 @@ def msg_file(type_name: str) -> str:
 def python_class(type_name: str):
     package, namespace, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{namespace}'), name)
+
+
+@pytest.mark.parametrize('name,parts', [
+    ('sensor_msgs/msg/JointState', ('sensor_msgs', 'msg', 'JointState')),
+    ('std_msgs/Header', ('std_msgs', 'msg', 'Header')),
+    ('std_srvs/srv/Trigger', ('std_srvs', 'srv', 'Trigger'))])
+def test_type_names_split_with_msg_as_the_default_namespace(name, parts):
+    assert split_type_name(name) == parts
+
+
+@pytest.mark.parametrize('name', ['JointState', 'sensor_msgs/msg/JointState/x', 'sensor msgs/Type',
+                                  '1pkg/msg/Type', ''])
+def test_a_malformed_type_name_is_refused_by_the_lookup_and_the_class_loader(name):
+    with pytest.raises(ValueError, match='not a ROS message type name'):
+        split_type_name(name)
+    with pytest.raises(ValueError, match='not a ROS message type name'):
+        message_definition(name)
+    with pytest.raises(ValueError, match='not a ROS message type name'):
+        message_class(name)
 
 
 def test_joint_state_definition_is_laid_out_like_rosbag2():
