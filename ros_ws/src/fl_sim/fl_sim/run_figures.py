@@ -121,17 +121,25 @@ def _plot_acceleration(run: Run, metrics: dict, events: Mapping[str, float]
 def _plot_compensation(run: Run, metrics: dict, events: Mapping[str, float]
                        ) -> Tuple[Figure, str]:
     """Learned compensation f against the true mismatch torque for the featured joints, the
-    relative error per window and the GP's active set size."""
+    relative error per window, the GP's active set size and what its calls cost."""
     joints = featured_joints(run)
-    figure, axes = _figure(len(joints) + 2)
+    figure, axes = _figure(len(joints) + 3)
     _plot_featured(run, axes, joints, {'true mismatch': run.mismatch_torque,
                                        'GP compensation f': run.compensation}, 'torque [N m]', events)
     windows = metrics['compensation']['windows']
-    _plot_windows(axes[-2, 0], windows, {'‖f − mismatch‖ / ‖mismatch‖': windows['relative_error']})
-    _decorate(axes[-2, 0], f'relative error per {SERIES_WINDOW:g} s window', '[-]', events)
-    axes[-1, 0].step(run.learner['t'], run.learner['active_set_size'], where='post',
+    _plot_windows(axes[-3, 0], windows, {'‖f − mismatch‖ / ‖mismatch‖': windows['relative_error']})
+    _decorate(axes[-3, 0], f'relative error per {SERIES_WINDOW:g} s window', '[-]', events)
+    learner = run.learner
+    axes[-2, 0].step(learner['t'], learner['active_set_size'], where='post',
                      label='active set size')
-    _decorate(axes[-1, 0], 'GP active set (learner status)', 'points', events)
+    _decorate(axes[-2, 0], 'GP active set (learner status)', 'points', events)
+    for color, (name, label) in enumerate((('predict_time', 'predict'), ('update_time', 'update'))):
+        for suffix, style in (('', '-'), ('_p99', ':')):
+            axes[-1, 0].step(learner['t'], learner[f'{name}_us{suffix}'], style, where='post',
+                             color=f'C{color}',
+                             label=f'{label}, {"last" if not suffix else "p99 of the period"}')
+    _decorate(axes[-1, 0], 'GP cost per call, all joints (learner status)', '[µs]', events,
+              log=bool((learner['update_time_us_p99'] > 0).any()))
     return figure, 'learned compensation against the true model mismatch'
 
 
