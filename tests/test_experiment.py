@@ -66,3 +66,20 @@ def test_the_report_states_every_target_and_which_were_not_run(run):
     assert rows['lockstep real-time factor, full graph with recording'] in ('met', '**missed**')
     for name in SCENARIOS:
         assert f'figures/{name}/joint_errors.png' in report
+
+
+def test_a_failed_scenario_stops_the_job_and_the_finished_ones_are_still_reported(
+        module_domain, tmp_path, monkeypatch):
+    table = experiment.scenarios(SECONDS)
+    broken = experiment.Scenario('broken', 'a plant that refuses its configuration', 'none',
+                                 {'plant': {'deviation': 5.0}})   # the range is [0, 0.9]
+    monkeypatch.setattr(experiment, 'scenarios', lambda duration: {**table, 'broken': broken})
+    out = tmp_path / 'run'
+    code = experiment.main(['--scenarios', 'nominal', 'broken', 'gp', '--quick', '--duration',
+                            str(SECONDS), '--out', str(out)])
+    assert code == 1
+    assert list(json.loads((out / 'metrics.json').read_text())) == ['nominal']
+    assert not (out / 'gp.mcap').exists()   # nothing after the failure ran
+    report = (out / 'report.md').read_text()
+    assert '**The run stopped: scenario broken failed: plant' in report
+    assert '| late or dropped messages (lockstep) | 0 | 0 late, 0 dropped | met |' in report

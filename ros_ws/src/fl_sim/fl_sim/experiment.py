@@ -105,14 +105,29 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
     return metrics
 
 
+class ExperimentFailed(RuntimeError):
+    """A scenario failed; ``results`` holds the metrics of those that finished before it."""
+
+    def __init__(self, message: str, results: Dict[str, dict]) -> None:
+        super().__init__(message)
+        self.results = results
+
+
 def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str, out: Path,
                    last: float, ceiling_seconds: float = PINGPONG_SECONDS) -> Dict[str, dict]:
+    """Every scenario of ``names`` in order, ``metrics.json`` rewritten after each.
+
+    :raises ExperimentFailed: when one fails (the later ones are not run).
+    """
     out.mkdir(parents=True, exist_ok=True)
     table = scenarios(duration)
-    results = {}
+    results: Dict[str, dict] = {}
     for name in names:
-        results[name] = run_scenario(table[name], duration, seed, layout, out, last,
-                                     ceiling_seconds)
+        try:
+            results[name] = run_scenario(table[name], duration, seed, layout, out, last,
+                                         ceiling_seconds)
+        except RuntimeError as error:
+            raise ExperimentFailed(str(error), results) from error
         (out / 'metrics.json').write_text(json.dumps(results, indent=1))
     return results
 
@@ -148,17 +163,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last,
                                  ceiling_seconds)
-    except RuntimeError as error:
+    except ExperimentFailed as error:
         print(f'experiment: FAILED: {error}', file=sys.stderr)
+        if error.results:   # the README keeps the last complete run's results
+            write_report(error.results, out, None, failure=str(error).splitlines()[0])
         return 1
     write_report(results, out, args.readme)
     return 0
 
 
-def write_report(results: Dict[str, dict], out: Path, readme: Optional[Path]) -> None:
-    """report.md in ``out``; the results section of ``readme`` if given."""
+def write_report(results: Dict[str, dict], out: Path, readme: Optional[Path],
+                 failure: Optional[str] = None) -> None:
+    """report.md in ``out`` (see :func:`fl_sim.report.report_markdown` for ``failure``); the
+    results section of ``readme`` if given."""
     report = out / 'report.md'
-    report.write_text(report_markdown(results, out))
+    report.write_text(report_markdown(results, out, failure))
     if readme is not None:
         readme.write_text(replace_section(readme.read_text(), readme_section(results, out)))
         print(f'experiment: results section of {readme} updated')

@@ -251,10 +251,13 @@ def _figures(results: Dict[str, dict]) -> str:
     return '\n'.join(lines)
 
 
-def report_markdown(results: Dict[str, dict], out: Path) -> str:
-    """The full report (report.md in the run directory; figures linked relative to it)."""
+def report_markdown(results: Dict[str, dict], out: Path, failure: Optional[str] = None) -> str:
+    """The full report (report.md in the run directory; figures linked relative to it); with
+    ``failure``, the report of the scenarios that finished before the run stopped on it."""
+    stopped = [] if failure is None else [f'**The run stopped: {failure}** This report covers '
+                                          'the scenarios that finished before.']
     return '\n\n'.join([
-        '# Experiment report', _setup_line(results, out),
+        '# Experiment report', _setup_line(results, out), *stopped,
         'All numbers are computed from the run\'s MCAP bags by `scripts/fl_bag analyze` '
         '(fl_sim.run_metrics); errors are of the true joint positions against the reference.',
         '## Targets', targets_table(results),
