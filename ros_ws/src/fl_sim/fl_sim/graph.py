@@ -23,7 +23,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
 import yaml
@@ -340,16 +340,23 @@ def run_graph(options: GraphOptions) -> GraphResult:
                        wall, sim, options.record, logs, None, cpu, graph.plant_status)
 
 
+def _trouble(graph: Graph, died: Callable[[str], str]) -> Optional[Tuple[str, str]]:
+    """(who, why) for a process that has exited (``died`` words it) or another graph on the
+    domain; None while neither."""
+    dead = graph.dead()
+    if dead is not None:
+        return dead, died(dead)
+    intruders = graph.intruders(ours=1)
+    return ('fl_graph', graph.occupied(intruders)) if intruders else None
+
+
 def _wait_until_wired(graph: Graph, timeout: float):
     deadline = time.monotonic() + timeout
     missing: List[str] = ['(not checked yet)']
     while time.monotonic() < deadline:
-        dead = graph.dead()
-        if dead is not None:
-            return dead, f'{dead} exited during start-up'
-        intruders = graph.intruders(ours=1)
-        if intruders:
-            return 'fl_graph', graph.occupied(intruders)
+        trouble = _trouble(graph, lambda dead: f'{dead} exited during start-up')
+        if trouble is not None:
+            return trouble
         missing = graph.wired()
         if not missing:
             graph.spin(0.3)   # let discovery finish matching what the graph already shows
@@ -362,12 +369,10 @@ def _supervise(graph: Graph, options: GraphOptions, wall_timeout: float):
     started = last_report = time.monotonic()
     while True:
         graph.spin(0.1)
-        dead = graph.dead()
-        if dead is not None:
-            return dead, f'{dead} died (exit status {graph.processes[dead].returncode})'
-        intruders = graph.intruders(ours=1)
-        if intruders:
-            return 'fl_graph', graph.occupied(intruders)
+        trouble = _trouble(graph, lambda dead: f'{dead} died (exit status '
+                                               f'{graph.processes[dead].returncode})')
+        if trouble is not None:
+            return trouble
         status = graph.plant_status
         if status is not None and status.finished:
             _report(graph, options, started)
