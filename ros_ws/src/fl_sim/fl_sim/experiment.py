@@ -19,7 +19,7 @@ from typing import Dict, Optional, Sequence
 
 from fl_learning.controller import LearningSettings
 from fl_sim import pingpong
-from fl_sim.graph import GraphOptions, run_graph
+from fl_sim.graph import LAYOUTS, GraphOptions, run_graph
 from fl_sim.payload import attach_time
 from fl_sim.recorded_run import load_run
 from fl_sim.report import readme_section, replace_section, report_markdown, scenarios_wall
@@ -142,7 +142,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--last', type=float, help='the final window of the targets [s] '
                         f'(default 5; quick {QUICK["last"]:g})')
-    parser.add_argument('--layout', default='grouped', help='process layout (fl_graph --layout)')
+    parser.add_argument('--layout', default='grouped', choices=sorted(LAYOUTS),
+                        help='process layout (fl_graph --layout; default grouped)')
     parser.add_argument('--quick', action='store_true',
                         help='smoke version: every step of the job on short '
                         'scenarios (too short for the targets)')
