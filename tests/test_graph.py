@@ -214,6 +214,25 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     assert info.finished and info.message_counts['/joint_states'] > 100
 
 
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_run_cleanly_and_says_so(tmp_path, stop):
+    bag = tmp_path / 'stopped.mcap'
+    graph, output = start_graph(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--layout',
+                                'grouped', '--record', str(bag), until='sim ')
+    try:
+        children = child_pids(graph.pid)
+        graph.send_signal(stop)
+        code = graph.wait(60)
+    finally:
+        if graph.poll() is None:
+            graph.kill()
+    text = output.read_text()
+    assert code == 1 and 'FAILED: stopped by SIGINT/SIGTERM at sim t = ' in text, text
+    assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]   # nodes stopped
+    info = read_info(bag)
+    assert info.finished and info.message_counts['/joint_states'] > 100
+
+
 def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
         tmp_path, processes, ros_domain):
     stray = processes('fl_sim', 'plant')

@@ -14,8 +14,10 @@ every thread's stack to stderr (:data:`STACK_DUMP_SIGNAL`, Python's faulthandler
 says where it was stuck.
 """
 
+import contextlib
 import faulthandler
 import signal
+from typing import Callable, Iterator
 
 #: The signal on which an installed process writes every thread's stack to stderr.
 STACK_DUMP_SIGNAL = signal.SIGUSR1
@@ -29,6 +31,21 @@ def install() -> None:
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, _count)
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
+
+
+@contextlib.contextmanager
+def counting() -> Iterator[Callable[[], bool]]:
+    """Within the block SIGINT and SIGTERM only count, as after :func:`install`; yields
+    ``stopped()``: whether one came in the block. The handlers from before come back after it
+    (Python's defaults where they had been set outside Python, e.g. by rclpy)."""
+    start = _signals
+    previous = {number: signal.signal(number, _count) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: _signals > start
+    finally:
+        defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+        for number, handler in previous.items():
+            signal.signal(number, defaults[number] if handler is None else handler)
 
 
 def _count(number, frame) -> None:

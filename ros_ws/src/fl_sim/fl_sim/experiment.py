@@ -126,8 +126,10 @@ def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str
         try:
             results[name] = run_scenario(table[name], duration, seed, layout, out, last,
                                          ceiling_seconds)
-        except RuntimeError as error:
+        except RuntimeError as error:   # a graph run stopped by a signal ends here too
             raise ExperimentFailed(str(error), results) from error
+        except KeyboardInterrupt as error:   # Ctrl-C outside a graph run (ping-pong, analysis)
+            raise ExperimentFailed(f'stopped by SIGINT in scenario {name}', results) from error
         (out / 'metrics.json').write_text(json.dumps(results, indent=1))
     return results
 

@@ -15,6 +15,10 @@ the other's run. Before starting anything the probe looks for the loop's publish
 refuses to start if it finds one. Discovery can take longer on a loaded machine, so from
 start-up to the end of the run a graph also fails as soon as any of them is there twice
 (``Graph.intruders``): then both runs stop. The message names the domain and the publishers.
+
+SIGINT and SIGTERM (Ctrl-C, a supervisor's ``timeout``) stop a run the same way, the recorder
+last, and the result says so (``fl_learning.stop_request.counting``; rclpy's own handlers are
+off, they would only shut down a context).
 """
 
 import argparse
@@ -30,9 +34,10 @@ import yaml
 from fl_msgs.msg import LearnerStatus, PlantStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_system_default
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from fl_learning import qos, topics
+from fl_learning import qos, stop_request, topics
 from fl_learning.conversions import stamp_ns
 from fl_mpc.reference import SinusoidalReference
 from fl_sim.composition import task_start
@@ -144,11 +149,12 @@ def write_params_file(path: Path, parameters: Dict[str, Dict[str, object]]) -> P
 class Graph:
     """The running processes and a probe node watching the ROS graph."""
 
-    def __init__(self, options: GraphOptions) -> None:
+    def __init__(self, options: GraphOptions, stopped: Callable[[], bool]) -> None:
         self.options = options
+        self.stopped = stopped   # a stop was asked for (SIGINT/SIGTERM)
         self.run_dir = options.run_dir
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('fl_graph', context=self.context)
         self.plant_status: Optional[PlantStatus] = None
         self.learner_status: Optional[LearnerStatus] = None
@@ -222,7 +228,7 @@ class Graph:
         """:meth:`intruders` before this graph starts, as soon as discovery shows one, within
         ``seconds``."""
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not self.stopped():
             self.spin(0.1)
             found = self.intruders(ours=0)
             if found:
@@ -279,10 +285,15 @@ def run_graph(options: GraphOptions) -> GraphResult:
     groups = [tuple(n for n in group if n != 'recorder' or options.record is not None)
               for group in LAYOUTS[options.layout]]
     groups = [group for group in groups if group]
+    wall_timeout = options.wall_timeout or 20.0 * options.duration + 120.0
+    with stop_request.counting() as stopped:
+        return _run(options, Graph(options, stopped), params_file, groups, wall_timeout)
+
+
+def _run(options: GraphOptions, graph: Graph, params_file: Path, groups: List[Tuple[str, ...]],
+         wall_timeout: float) -> GraphResult:
     plant_group = next(g for g in groups if 'plant' in g)
     recorder_alone = ('recorder',) in groups
-    wall_timeout = options.wall_timeout or 20.0 * options.duration + 120.0
-    graph = Graph(options)
     started = time.monotonic()
     failure: Optional[str] = None
     message = ''
@@ -341,8 +352,10 @@ def run_graph(options: GraphOptions) -> GraphResult:
 
 
 def _trouble(graph: Graph, died: Callable[[str], str]) -> Optional[Tuple[str, str]]:
-    """(who, why) for a process that has exited (``died`` words it) or another graph on the
-    domain; None while neither."""
+    """(who, why) for a stop asked for, a process that has exited (``died`` words it) or
+    another graph on the domain; None while none of them."""
+    if graph.stopped():
+        return 'fl_graph', f'stopped by SIGINT/SIGTERM at sim t = {graph.sim_time:.3f} s'
     dead = graph.dead()
     if dead is not None:
         return dead, died(dead)
