@@ -6,6 +6,7 @@ after 0.5 s of learning, applied 0.5 s later) puts a hyperparameter fit inside t
 that determinism covers the fit worker too.
 """
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -181,33 +182,35 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
             assert f'rejected {topic} (' in logs[node], f'{node} did not report {topic}'
 
 
-def start_graph(tmp_path: Path, name: str, *arguments: str, until: str = 'starting the plant'):
-    """An fl_graph process with ``arguments`` and its output file, once ``until`` is in it."""
+@contextlib.contextmanager
+def graph_process(tmp_path: Path, name: str, *arguments: str, until: str = 'starting the plant'):
+    """An fl_graph process with ``arguments`` and its output file, once ``until`` is in it;
+    killed on leaving the block if it still runs."""
     output = tmp_path / f'{name}.out'
     with open(output, 'w') as out:
         graph = subprocess.Popen([sys.executable, '-m', 'fl_sim.graph', '--run-dir',
                                   str(tmp_path / name), *arguments],
                                  stdout=out, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 90
-    while until not in output.read_text() and time.monotonic() < deadline:
-        assert graph.poll() is None, output.read_text()
-        time.sleep(0.2)
-    return graph, output
+    try:
+        deadline = time.monotonic() + 90
+        while until not in output.read_text() and time.monotonic() < deadline:
+            assert graph.poll() is None, output.read_text()
+            time.sleep(0.2)
+        yield graph, output
+    finally:
+        if graph.poll() is None:
+            graph.kill()
 
 
 def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     bag = tmp_path / 'killed.mcap'
-    graph, output = start_graph(tmp_path, 'run', '--duration', '60', '--record', str(bag),
-                                until='sim ')
-    try:
+    with graph_process(tmp_path, 'run', '--duration', '60', '--record', str(bag),
+                       until='sim ') as (graph, output):
         dataset = [pid for pid in child_pids(graph.pid)
                    if 'fl_learning/dataset' in Path(f'/proc/{pid}/cmdline').read_text()]
         assert len(dataset) == 1, output.read_text()
         os.kill(dataset[0], signal.SIGKILL)
         code = graph.wait(60)
-    finally:
-        if graph.poll() is None:
-            graph.kill()
     text = output.read_text()
     assert code != 0 and 'FAILED: dataset died' in text, text
     info = read_info(bag)
@@ -217,15 +220,11 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
 @pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_run_cleanly_and_says_so(tmp_path, stop):
     bag = tmp_path / 'stopped.mcap'
-    graph, output = start_graph(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--layout',
-                                'grouped', '--record', str(bag), until='sim ')
-    try:
+    with graph_process(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--layout', 'grouped',
+                       '--record', str(bag), until='sim ') as (graph, output):
         children = child_pids(graph.pid)
         graph.send_signal(stop)
         code = graph.wait(60)
-    finally:
-        if graph.poll() is None:
-            graph.kill()
     text = output.read_text()
     assert code == 1 and 'FAILED: stopped by SIGINT/SIGTERM at sim t = ' in text, text
     assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]   # nodes stopped
@@ -246,14 +245,10 @@ def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
 
 
 def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
-    first, output = start_graph(tmp_path, 'first', '--duration', '60', '--gp', 'off',
-                                '--layout', 'grouped')
-    try:
+    with graph_process(tmp_path, 'first', '--duration', '60', '--gp', 'off', '--layout',
+                       'grouped') as (first, output):
         processes('fl_sim', 'plant', ['--ros-args', '-p', 'use_sim_time:=true'])
         code = first.wait(60)
-    finally:
-        if first.poll() is None:
-            first.kill()
     text = output.read_text()
     assert code == 1 and 'FAILED: another graph is on ROS_DOMAIN_ID' in text, text
     assert '/joint_states: plant ×2' in text
