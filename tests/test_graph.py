@@ -10,6 +10,7 @@ import contextlib
 import dataclasses
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -238,9 +239,10 @@ def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
     assert stray.wait_for_log('plant ready', 60), stray.log()
     result = run_graph(GraphOptions(duration=1.0, gp='none', run_dir=tmp_path, progress=False))
     assert result.exit_code == 1 and result.failed_node == 'fl_graph'
-    assert result.message == (f'another graph is on ROS_DOMAIN_ID {ros_domain} (publishers '
-                              '/joint_states: plant ×1, /fl_sim/applied_command: plant ×1): give '
-                              'each run a domain of its own')
+    # refused on the first of the plant's endpoints discovery shows
+    assert re.fullmatch(rf'another graph is on ROS_DOMAIN_ID {ros_domain} \(publishers '
+                        r'(/joint_states: plant ×1)?(, )?(/fl_sim/applied_command: plant ×1)?\): '
+                        r'give each run a domain of its own', result.message), result.message
     assert result.logs == {} and result.plant_status is None   # nothing started, nothing read
 
 
@@ -251,7 +253,8 @@ def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
         code = first.wait(60)
     text = output.read_text()
     assert code == 1 and 'FAILED: another graph is on ROS_DOMAIN_ID' in text, text
-    assert '/joint_states: plant ×2' in text
+    # the second plant's endpoints are discovered one by one: the first one seen fails the run
+    assert re.search(r'\(publishers (/joint_states|/fl_sim/applied_command): plant ×2', text), text
 
 
 def test_realtime_needs_the_plant_in_a_process_of_its_own(tmp_path):
