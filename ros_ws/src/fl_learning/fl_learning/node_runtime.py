@@ -31,6 +31,8 @@ from fl_learning.event_loop import EventLoop
 
 CHECK_PERIOD = 0.1   # s, wall clock
 TWIN_CHECK_PERIOD = 1.0  # s, wall clock
+# rmw_dds_common's name of an endpoint's node until discovery has told which node it is.
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 DRAIN_TIMEOUT = 1.0  # s: the longest a stopping process serves what has arrived
 
 
@@ -65,7 +67,8 @@ class Watchdog:
 
 
 class TwinPublishers:
-    """Warns when a topic ``node`` takes has two publishers of one node name (module docstring)."""
+    """Warns when a topic ``node`` takes has two publishers of one node name (module docstring);
+    endpoints whose node discovery has not named yet (:data:`UNKNOWN_NODE`) are not counted."""
 
     def __init__(self, node: Node) -> None:
         self.node = node
@@ -74,7 +77,7 @@ class TwinPublishers:
     def check(self) -> None:
         for topic in sorted({subscription.topic_name for subscription in self.node.subscriptions}):
             names = [info.node_name for info in self.node.get_publishers_info_by_topic(topic)]
-            twins = sorted({name for name in names if names.count(name) > 1})
+            twins = sorted({name for name in names if names.count(name) > 1 and name != UNKNOWN_NODE})
             if twins and self._warned.get(topic) != len(names):
                 self.node.get_logger().warning(
                     f'{topic} has {len(names)} publishers, {", ".join(twins)} more than once: two '
