@@ -241,7 +241,8 @@ def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
     assert result.exit_code == 1 and result.failed_node == 'fl_graph'
     # refused on the first of the plant's endpoints discovery shows
     assert re.fullmatch(rf'another graph is on ROS_DOMAIN_ID {ros_domain} \(publishers '
-                        r'(/joint_states: plant ×1)?(, )?(/fl_sim/applied_command: plant ×1)?\): '
+                        r'(/joint_states: plant ×1(, /fl_sim/applied_command: plant ×1)?'
+                        r'|/fl_sim/applied_command: plant ×1)\): '
                         r'give each run a domain of its own', result.message), result.message
     assert result.logs == {} and result.plant_status is None   # nothing started, nothing read
 
