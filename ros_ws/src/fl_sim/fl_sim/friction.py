@@ -26,10 +26,15 @@ Defaults (:meth:`FrictionParameters.from_model`):
   The explicit ``zoh_exact`` integrator (stable only for T|λ| < 2) can chatter where a joint rests in
   such a configuration: fine for its purpose (the ideal regime of the Gramian identity), not for
   realism. A joint at rest creeps under a constant load τ at ≈ τ / (b + τ_s/v_ε) instead of sticking.
+
+Cost: τ_f runs 4 times per RK4 sub-step, 16 times per plant step. As eight NumPy calls on a
+7-vector it took ~5.5 µs, more than the articulated-body algorithm it feeds; it is therefore one
+function compiled by numba (``bench core``: the plant step).
 """
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from fl_learning.robot_model import RobotModel
@@ -63,10 +68,10 @@ class FrictionParameters:
             raise ValueError(f'static (breakaway) friction {self.static} must be >= coulomb {self.coulomb}')
         if (self.stribeck_velocity <= 0).any() or (self.smoothing_velocity <= 0).any():
             raise ValueError('stribeck_velocity and smoothing_velocity must be > 0 rad/s')
-        # Derived constants of friction_torque (it runs 4 times per RK4 sub-step).
-        object.__setattr__(self, '_stribeck_excess', self.static - self.coulomb)
-        object.__setattr__(self, '_stribeck_decay', -1.0 / self.stribeck_velocity**2)
-        object.__setattr__(self, '_smoothing_gain', 1.0 / self.smoothing_velocity)
+        # The rows friction_torque's kernel reads: b, τ_c, τ_s − τ_c, −1/v_s², 1/v_ε.
+        object.__setattr__(self, '_coefficients', np.ascontiguousarray(np.stack([
+            self.viscous, self.coulomb, self.static - self.coulomb,
+            -1.0 / self.stribeck_velocity**2, 1.0 / self.smoothing_velocity])))
 
     @property
     def n(self) -> int:
@@ -87,5 +92,19 @@ class FrictionParameters:
 
 def friction_torque(params: FrictionParameters, qd: np.ndarray) -> np.ndarray:
     """τ_f(q̇) [N m], elementwise over joints (last axis of ``qd``, any leading batch shape)."""
-    level = params.coulomb + params._stribeck_excess * np.exp(qd * qd * params._stribeck_decay)
-    return params.viscous * qd + level * np.tanh(qd * params._smoothing_gain)
+    qd = np.ascontiguousarray(qd, dtype=float)
+    return _friction(qd.ravel(), params._coefficients).reshape(qd.shape)
+
+
+@numba.njit(cache=True)
+def _friction(qd: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """τ_f of the flat velocities ``qd`` (joint j = index mod n); ``coefficients`` (5, n): b, τ_c,
+    τ_s − τ_c, −1/v_s², 1/v_ε. The module's formula in NumPy's order of operations (it agrees
+    with the NumPy expression to the round-off of exp and tanh)."""
+    torque = np.empty_like(qd)
+    c, n = coefficients, coefficients.shape[1]
+    for i in range(qd.shape[0]):
+        j, v = i % n, qd[i]
+        level = c[1, j] + c[2, j] * np.exp(v * v * c[3, j])
+        torque[i] = c[0, j] * v + level * np.tanh(v * c[4, j])
+    return torque
