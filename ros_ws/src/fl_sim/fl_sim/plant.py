@@ -38,7 +38,7 @@ from fl_learning.robot_model import RobotModel
 from fl_learning.validation import finite_vector
 from fl_sim.encoder import Encoder, EncoderNoise
 from fl_sim.friction import FrictionParameters, friction_torque
-from fl_sim.integrators import INTEGRATORS
+from fl_sim.integrators import INTEGRATORS, rk4
 from fl_sim.payload import Payload, with_payload
 from fl_sim.true_model import perturbed_model
 
@@ -227,3 +227,10 @@ class Plant:
         self.k += 1
         self._reading = self._encoder.read(self.q, self.qd)
         return result
+
+
+def warm_up() -> None:
+    """Compile the plant step's loops (friction, RK4 stages) now, or load them from numba's cache,
+    so that no plant process compiles them while the graph starts (``scripts/setup``)."""
+    friction = FrictionParameters(*np.ones((5, 1)))
+    rk4(lambda q, qd: -friction_torque(friction, qd), np.zeros(1), np.ones(1), 1e-3, 1)
