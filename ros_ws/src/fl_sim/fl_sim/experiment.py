@@ -74,13 +74,14 @@ def scenarios(duration: float) -> Dict[str, Scenario]:
 
 
 def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, out: Path,
-                 last: float, ceiling_seconds: float = PINGPONG_SECONDS) -> dict:
+                 last: float, ceiling_seconds: float = PINGPONG_SECONDS,
+                 check_domain: bool = True) -> dict:
     """Run, record and analyse one scenario, after ``ceiling_seconds`` of ping-pong; its
-    metrics (with the graph's own figures)."""
+    metrics (with the graph's own figures). ``check_domain``: GraphOptions.check_domain."""
     bag = out / f'{scenario.name}.mcap'
     options = GraphOptions(duration=duration, layout=layout, gp=scenario.gp, seed=seed, record=bag,
                            parameters=scenario.parameters, run_dir=out / 'logs' / scenario.name,
-                           progress=True)
+                           progress=True, check_domain=check_domain)
     print(f'experiment: {scenario.name}: {scenario.description}', flush=True)
     started = time.monotonic()
     ceiling = pingpong.measure(ceiling_seconds)
@@ -115,7 +116,9 @@ class ExperimentFailed(RuntimeError):
 
 def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str, out: Path,
                    last: float, ceiling_seconds: float = PINGPONG_SECONDS) -> Dict[str, dict]:
-    """Every scenario of ``names`` in order, ``metrics.json`` rewritten after each.
+    """Every scenario of ``names`` in order, ``metrics.json`` rewritten after each. The first
+    looks for another graph on the domain before it starts; the others, which start as soon as
+    the one before has stopped, rely on the graph's check during the run.
 
     :raises ExperimentFailed: when one fails (the later ones are not run).
     """
@@ -125,7 +128,7 @@ def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str
     for name in names:
         try:
             results[name] = run_scenario(table[name], duration, seed, layout, out, last,
-                                         ceiling_seconds)
+                                         ceiling_seconds, check_domain=not results)
         except RuntimeError as error:   # a graph run stopped by a signal ends here too
             raise ExperimentFailed(str(error), results) from error
         except KeyboardInterrupt as error:   # Ctrl-C outside a graph run (ping-pong, analysis)

@@ -98,6 +98,9 @@ class GraphOptions:
     start_timeout: float = 60.0
     wall_timeout: Optional[float] = None   # default: 20 x duration + 120 s
     progress: bool = True
+    # Look for another graph for DISCOVERY_WAIT s before starting. False: the caller has just
+    # done so (the experiment's later scenarios); the check during the run stays.
+    check_domain: bool = True
 
 
 @dataclass
@@ -299,7 +302,7 @@ def _run(options: GraphOptions, graph: Graph, params_file: Path, groups: List[Tu
     message = ''
     wall, cpu = 0.0, {}
     try:
-        intruders = graph.discover_intruders(DISCOVERY_WAIT)
+        intruders = graph.discover_intruders(DISCOVERY_WAIT) if options.check_domain else []
         if intruders:
             failure, message = 'fl_graph', graph.occupied(intruders)
         else:
