@@ -27,9 +27,11 @@ Defaults (:meth:`FrictionParameters.from_model`):
   such a configuration: fine for its purpose (the ideal regime of the Gramian identity), not for
   realism. A joint at rest creeps under a constant load τ at ≈ τ / (b + τ_s/v_ε) instead of sticking.
 
-Cost: τ_f runs 4 times per RK4 sub-step, 16 times per plant step. As eight NumPy calls on a
-7-vector it took ~5.5 µs, more than the articulated-body algorithm it feeds; it is therefore one
-function compiled by numba (``bench core``: the plant step).
+Cost: τ_f runs 4 times per RK4 sub-step, 16 times per plant step; as ten NumPy calls on a
+7-vector it cost more than the articulated-body algorithm it feeds. All but the tanh is one
+function compiled by numba. The tanh stays NumPy's: numba's (libm's) differs from it in the
+last bit for about one argument in ten, and the simulated runs, which the README's studies
+reproduce bit for bit, would drift from them.
 """
 
 from dataclasses import dataclass
@@ -68,10 +70,11 @@ class FrictionParameters:
             raise ValueError(f'static (breakaway) friction {self.static} must be >= coulomb {self.coulomb}')
         if (self.stribeck_velocity <= 0).any() or (self.smoothing_velocity <= 0).any():
             raise ValueError('stribeck_velocity and smoothing_velocity must be > 0 rad/s')
-        # The rows friction_torque's kernel reads: b, τ_c, τ_s − τ_c, −1/v_s², 1/v_ε.
+        # Derived constants of friction_torque: 1/v_ε, and the rows b, τ_c, τ_s − τ_c, −1/v_s².
+        object.__setattr__(self, '_smoothing_gain', 1.0 / self.smoothing_velocity)
         object.__setattr__(self, '_coefficients', np.ascontiguousarray(np.stack([
             self.viscous, self.coulomb, self.static - self.coulomb,
-            -1.0 / self.stribeck_velocity**2, 1.0 / self.smoothing_velocity])))
+            -1.0 / self.stribeck_velocity**2])))
 
     @property
     def n(self) -> int:
@@ -93,18 +96,19 @@ class FrictionParameters:
 def friction_torque(params: FrictionParameters, qd: np.ndarray) -> np.ndarray:
     """τ_f(q̇) [N m], elementwise over joints (last axis of ``qd``, any leading batch shape)."""
     qd = np.ascontiguousarray(qd, dtype=float)
-    return _friction(qd.ravel(), params._coefficients).reshape(qd.shape)
+    smooth_sign = np.tanh(qd * params._smoothing_gain)
+    return _friction(qd.ravel(), smooth_sign.ravel(), params._coefficients).reshape(qd.shape)
 
 
 @numba.njit(cache=True)
-def _friction(qd: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
-    """τ_f of the flat velocities ``qd`` (joint j = index mod n); ``coefficients`` (5, n): b, τ_c,
-    τ_s − τ_c, −1/v_s², 1/v_ε. The module's formula in NumPy's order of operations (it agrees
-    with the NumPy expression to the round-off of exp and tanh)."""
+def _friction(qd: np.ndarray, smooth_sign: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """b q̇ + [τ_c + (τ_s − τ_c) exp(−(q̇/v_s)²)] tanh(q̇/v_ε) of the flat velocities ``qd``
+    (joint j = index mod n), given the tanh; ``coefficients`` (4, n): b, τ_c, τ_s − τ_c,
+    −1/v_s². In NumPy's order of operations, so the result is the NumPy expression's to the bit."""
     torque = np.empty_like(qd)
     c, n = coefficients, coefficients.shape[1]
     for i in range(qd.shape[0]):
         j, v = i % n, qd[i]
         level = c[1, j] + c[2, j] * np.exp(v * v * c[3, j])
-        torque[i] = c[0, j] * v + level * np.tanh(v * c[4, j])
+        torque[i] = c[0, j] * v + level * smooth_sign[i]
     return torque

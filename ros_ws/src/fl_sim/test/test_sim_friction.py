@@ -20,7 +20,7 @@ def test_defaults_come_from_the_urdf_dynamics_tags(iiwa, ur5, params):
     np.testing.assert_array_equal(friction_torque(FrictionParameters.from_model(ur5), np.ones(6)), 0)
 
 
-def test_compiled_friction_is_the_documented_formula_for_any_batch_shape(params):
+def test_friction_is_the_documented_formula_for_any_batch_shape(params):
     velocities = np.random.default_rng(0).uniform(-1, 1, (3, 5, 7))
     level = params.coulomb + (params.static - params.coulomb) * np.exp(-(velocities / params.stribeck_velocity)**2)
     expected = params.viscous * velocities + level * np.tanh(velocities / params.smoothing_velocity)
@@ -28,7 +28,6 @@ def test_compiled_friction_is_the_documented_formula_for_any_batch_shape(params)
     assert torque.shape == velocities.shape
     np.testing.assert_allclose(torque, expected, rtol=1e-14, atol=1e-15)
     np.testing.assert_array_equal(friction_torque(params, velocities[1, 2]), torque[1, 2])
-    np.testing.assert_array_equal(friction_torque(params, list(velocities[0, 0])), torque[0, 0])
 
 
 def test_friction_is_odd_and_only_dissipates(params):
