@@ -12,7 +12,8 @@
 * the graph, GP on and recording, in each process layout (fl_sim.graph.LAYOUTS), with the CPU
   each process used per sim second (where the time goes);
 * realtime mode at 1 kHz for 20 s (quick: 5 s), not recorded, in each layout with the plant in a
-  process of its own: the plant's deadline-miss and late-command rates.
+  process of its own: the plant's deadline-miss and late-command rates, and how many steps it
+  held because no command answered a state at most ``max_command_age`` old.
 """
 
 import json
@@ -74,7 +75,8 @@ def graph(directory: Path, seconds: float, mode: str = 'lockstep', layout: str =
             'real_time_factor': result.real_time_factor,
             'cpu_s_per_sim_s': {n: c / result.sim_time for n, c in result.cpu_seconds.items()},
             'steps': status.steps, 'deadline_misses': status.deadline_misses,
-            'commands_late': status.commands_late, 'steps_saturated': status.steps_saturated}
+            'commands_late': status.commands_late, 'steps_held': status.steps_held,
+            'steps_saturated': status.steps_saturated}
 
 
 def run(quick: bool) -> dict:
@@ -114,9 +116,12 @@ def run(quick: bool) -> dict:
     for r in realtime.values():
         r['deadline_miss_rate'] = r['deadline_misses'] / max(r['steps'], 1)
         r['late_rate'] = r['commands_late'] / max(r['steps'], 1)
+        r['held_rate'] = r['steps_held'] / max(r['steps'], 1)
     print_table(f'realtime, 1 kHz, {realtime_seconds:g} s (target: deadline misses <= 1 %)',
-                ['layout', 'deadline misses', 'late commands', 'RTF', 'CPU s / sim s'],
+                ['layout', 'deadline misses', 'late commands', 'held (no fresh enough command)',
+                 'RTF', 'CPU s / sim s'],
                 [[layout, f"{100 * r['deadline_miss_rate']:.1f} %", f"{100 * r['late_rate']:.1f} %",
+                  f"{100 * r['held_rate']:.1f} %",
                   r['real_time_factor'],
                   cpu_per_process(r['cpu_s_per_sim_s'])]
                  for layout, r in realtime.items()])

@@ -264,19 +264,42 @@ def test_realtime_needs_the_plant_in_a_process_of_its_own(tmp_path):
     assert not any(tmp_path.iterdir())   # refused before anything was started or written
 
 
+def gentle_task() -> dict:
+    """The reference parameters of the paper's task at a tenth of its amplitudes."""
+    paper = SinusoidalReference.paper_task()
+    return {'task': 'sinusoid', 'initial': paper.initial.tolist(),
+            'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
+
+
+def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
+    """max_command_age 0: only the command answering the current state may be applied; every
+    other step runs on the safe hold command, is counted as held and says so in the log."""
+    result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none', layout='apart',
+                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
+                                    progress=False, parameters={'reference': gentle_task(),
+                                                                'plant': {'max_command_age': 0.0}}))
+    assert result.exit_code == 0, result.message
+    applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
+    held = [a for a in applied if a.hold]
+    for a in applied:
+        if not a.hold:
+            assert a.fresh and a.command_stamp == a.header.stamp
+    assert result.plant_status.steps_held == len(held) > 0
+    assert 'applying the safe hold command' in result.logs['plant'].read_text()
+
+
 @pytest.mark.parametrize('layout', ['separate', 'apart'])
 def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
     # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
     # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
     # late commands saturated the drive in up to two thirds of the steps, and a saturated step
     # gives no usable sample (one suite run in four had none). With a tenth of the paper's
-    # amplitudes, 5 trial runs had 442 to 781 usable samples checked.
-    paper = SinusoidalReference.paper_task()
-    gentle = {'task': 'sinusoid', 'initial': paper.initial.tolist(),
-              'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
+    # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
+    # however late (max_command_age 1 s): here the pairing is the subject, not the hold.
     result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none', layout=layout,
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
-                                    progress=False, parameters={'reference': gentle}))
+                                    progress=False, parameters={'reference': gentle_task(),
+                                                                'plant': {'max_command_age': 1.0}}))
     assert result.exit_code == 0, result.message
     assert result.wall_time >= 2.0
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',

@@ -49,14 +49,17 @@ class EventLoop:
             self._executor.spin_once(timeout_sec=max(0.0, min(timeout, SLICE)))
 
     def spin_until(self, done: Callable[[], bool], timeout: Optional[float]) -> bool:
-        """Spin until ``done()``; False if ``timeout`` seconds pass first or on shutdown."""
+        """Spin until ``done()``; False if ``timeout`` seconds pass first or on shutdown. A
+        timeout that has already passed still serves one ready callback: a loop that runs late
+        (the realtime plant behind its schedule) keeps taking its inputs."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while not done():
             if not self.ok():
                 return False
             remaining = SLICE if deadline is None else deadline - time.monotonic()
             if remaining <= 0.0:
-                return False
+                self.spin_once(0.0)
+                return done()
             self.spin_once(remaining)
         return True
 

@@ -407,7 +407,7 @@ def _report(graph: Graph, options: GraphOptions, started: float) -> None:
         return
     sim = graph.sim_time
     line = (f'sim {sim:7.2f} / {options.duration:g} s  rtf {sim / max(time.monotonic() - started, 1e-9):5.2f}'
-            f'  late {status.commands_late}  saturated {status.steps_saturated}')
+            f'  late {status.commands_late}  held {status.steps_held}  saturated {status.steps_saturated}')
     if learner is not None:
         line += (f'  samples {learner.samples_received}  active {learner.active_set_size}/'
                  f'{learner.active_set_capacity}  fits {learner.hyperparameter_fits}')

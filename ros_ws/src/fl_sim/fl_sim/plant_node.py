@@ -16,8 +16,11 @@ Modes:
   an error naming the topic and its publishers (exit status 1).
 * ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
   ``command_deadline`` into the period for the command answering it, and otherwise applies the
-  last one it has (counted as late). Without any command for ``command_timeout`` it applies the
-  safe hold command τ = ĝ(q) − D q̇ (nominal gravity plus joint damping, saturated) and says so.
+  last one it has (counted as late). It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
+  gravity plus joint damping, saturated) instead, counts the step as held and says so, when it
+  has had no command for ``command_timeout``, or when the newest one answers a state more than
+  ``max_command_age`` old: a torque computed for where the arm was then is no longer safe to
+  apply (a controller that lags by 100 ms drove the drive to its limits in most steps).
 
 Torques beyond the effort limits are saturated, counted and reported (AppliedCommand.saturated,
 PlantStatus.steps_saturated, the log) — never silently. Invalid commands never reach the arm.
@@ -50,6 +53,9 @@ from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
 from rclpy.node import Node
 
 
+HOLD_LOG_PERIOD = 1.0  # s (wall): the most often the realtime plant logs about the safe hold
+
+
 class PlantNode(Node):
 
     def __init__(self) -> None:
@@ -67,6 +73,9 @@ class PlantNode(Node):
         self.command_deadline = declare(self, 'command_deadline', 0.5, 'realtime: fraction of the '
                                         'period to wait for the command answering the state',
                                         (0.0, 0.9))
+        self.max_command_age_ns = round(1e9 * declare(
+            self, 'max_command_age', 0.01, 'realtime: the oldest state a command may answer and '
+            'still be applied [s]; older ones give the safe hold', (0.0, 3600.0)))
         self.hold_damping = declare(self, 'hold_damping', 5.0, 'joint damping D of the safe hold '
                                     'command [N m s/rad]', (0.0, 1000.0))
         self.autostart = declare(self, 'autostart', True, 'start stepping once a torque-command '
@@ -104,6 +113,8 @@ class PlantNode(Node):
         self.commands: dict = {}        # stamp [ns] -> validated τ (lockstep: the answer to t_k)
         self.latest: Optional[tuple] = None   # realtime: (stamp, τ) of the newest valid command
         self.latest_wall = 0.0
+        self.hold_logged = -HOLD_LOG_PERIOD   # wall time of the last hold warning
+        self.hold_said = False                # the last hold/resume line said holding
         self.started = False      # ~/start called (or autostart condition met)
         self.stepping = False     # x_0 published, the loop is running
         self.status = PlantStatus(mode=self.mode)
@@ -251,21 +262,17 @@ class PlantNode(Node):
             deadline = tick + self.command_deadline * period
             self.loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
                                  max(0.0, deadline - time.monotonic()))
-            holding = (self.latest is None
-                       or time.monotonic() - self.latest_wall > self.command_timeout)
+            why = self._hold_reason(stamp)
+            holding = why is not None
             if holding:
                 tau, command_stamp, fresh = self._hold_torque(), None, False
+                self.status.steps_held += 1
             else:
                 command_stamp, tau = self.latest
                 fresh = command_stamp == stamp
                 self.status.commands_late += not fresh
-            if holding != self.status.holding:
-                self.status.holding = holding
-                if holding:   # rclpy wants one severity per call site
-                    self.get_logger().warning('no torque commands: applying the safe hold '
-                                              'command (nominal gravity + damping)')
-                else:
-                    self.get_logger().info('torque commands resumed')
+            self._log_hold(why)
+            self.status.holding = holding
             self._step(tau, command_stamp, fresh)
             tick += period
             now = time.monotonic()
@@ -277,6 +284,32 @@ class PlantNode(Node):
             self._finish()
             self.loop.spin_until(lambda: False, None)  # stay up until shut down
         return 0
+
+    def _log_hold(self, why: Optional[str]) -> None:
+        """Warn about the hold at most every ``HOLD_LOG_PERIOD`` while it lasts (it can start
+        and end every step), and say once when the steps after a warning run on commands again.
+        Not rclpy's ``throttle_duration_sec``: one call of it cost ~750 µs here."""
+        now = time.monotonic()
+        if why is not None and now - self.hold_logged >= HOLD_LOG_PERIOD:
+            self.hold_logged, self.hold_said = now, True
+            self.get_logger().warning(f'{why}: applying the safe hold command (nominal gravity + '
+                                      f'damping); {self.status.steps_held} steps held so far')
+        elif why is None and self.hold_said:
+            self.hold_said = False
+            self.get_logger().info(f'torque commands resumed ({self.status.steps_held} steps '
+                                   'held so far)')
+
+    def _hold_reason(self, stamp: int) -> Optional[str]:
+        """Why the step at ``stamp`` [ns] must run on the safe hold command (None: it need not)."""
+        if self.latest is None:
+            return 'no torque command yet'
+        if time.monotonic() - self.latest_wall > self.command_timeout:
+            return f'no torque command for {self.command_timeout:g} s'
+        age = stamp - self.latest[0]
+        if age > self.max_command_age_ns:
+            return (f'the newest torque command answers a state {age * 1e-6:.1f} ms old (more '
+                    f'than max_command_age, {self.max_command_age_ns * 1e-6:g} ms)')
+        return None
 
     def _hold_torque(self) -> np.ndarray:
         """Safe hold: τ = ĝ(q) − D q̇ with the nominal model, saturated at the effort limits."""
@@ -335,7 +368,8 @@ class PlantNode(Node):
         self.get_logger().info(
             f'finished: {self.plant.k} steps, {sim:.3f} s sim in {wall:.3f} s wall '
             f'(real-time factor {sim / wall:.3f}); commands rejected {self.status.commands_rejected}, '
-            f'late {self.status.commands_late}, saturated steps {self.status.steps_saturated}, '
+            f'late {self.status.commands_late}, held {self.status.steps_held}, saturated steps '
+            f'{self.status.steps_saturated}, '
             f'deadline misses {self.status.deadline_misses}')
 
 
