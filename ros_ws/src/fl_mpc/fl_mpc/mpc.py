@@ -32,6 +32,7 @@ more time then beats a chain of fallbacks, whose open-loop plans let the arm dri
 Defaults (horizon N = 20, i.e. 0.1 s at 200 Hz; weights; OSQP settings): chosen by ``bench mpc``.
 """
 
+import signal
 import time
 from dataclasses import asdict, dataclass, field
 from typing import List, Optional, Tuple
@@ -211,7 +212,7 @@ class Mpc:
         while iterations < budget:
             chunk = min(self.config.polish_interval, budget - iterations) if certify else budget
             solver.update_settings(max_iter=chunk)
-            result = solver.solve(raise_error=False)
+            result = solve_passing_interrupts(solver)
             iterations += result.info.iter
             status = result.info.status
             if not (np.isfinite(result.x).all() and np.isfinite(result.y).all()):
@@ -243,3 +244,18 @@ class Mpc:
                 raise ValueError(f'{name} must be finite, got {array}')
             out.append(array)
         return tuple(out)
+
+
+def solve_passing_interrupts(solver: osqp.OSQP):
+    """``solver.solve()``, with a SIGINT that came during it raised again afterwards.
+
+    OSQP installs its own SIGINT handler while it solves and ends the solve with status
+    ``interrupted``: the process's handler never saw the signal, so a node asked to stop in the
+    middle of a solve kept running (found in a realtime graph, whose MPC was solving when
+    fl_graph stopped it; its bag was cut short). Raising it again hands it to whatever handler
+    the process has (fl_learning.stop_request in the nodes, KeyboardInterrupt in a script).
+    """
+    result = solver.solve(raise_error=False)
+    if result.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
+        signal.raise_signal(signal.SIGINT)
+    return result
