@@ -8,7 +8,7 @@ initial input for [t_j, t_j + T): zero acceleration, status INITIAL.
 ``/joint_states`` arrives at 1 kHz; the node reads each message's stamp from its CDR bytes and
 decodes (and validates) only the states it plans from. In lockstep it waits for the preview of its tick
 (``peer_timeout``, then an error naming the reference topic); in realtime it plans from the newest
-tick it has and counts the ticks it skipped.
+tick it has the preview of and counts the ticks it skipped.
 """
 
 import sys
@@ -87,13 +87,21 @@ class MpcNode(Node):
         self._plan_ready()
 
     def _plan_ready(self) -> None:
-        """Plan every tick whose preview is in, oldest first (lockstep) or the newest (realtime)."""
+        """Plan every tick whose preview is in: oldest first, each waited for (lockstep), or the
+        newest whose preview is in (realtime; older ticks are skipped). Realtime used to wait for
+        the newest tick's preview; with the reference running behind the states it never came
+        in time, and the MPC planned 2 ticks in 6 s."""
         while self.ticks:
-            stamp = min(self.ticks) if self.mode == 'lockstep' else max(self.ticks)
-            if stamp not in self.previews:
-                if self.mode == 'lockstep':
+            if self.mode == 'lockstep':
+                stamp = min(self.ticks)
+                if stamp not in self.previews:
                     self.watchdog.waiting(lambda: self._missing_preview(stamp))
-                return
+                    return
+            else:
+                ready = [s for s in self.ticks if s in self.previews]
+                if not ready:
+                    return
+                stamp = max(ready)
             self.watchdog.satisfied()
             self._plan_tick(stamp)
 
