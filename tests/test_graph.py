@@ -280,11 +280,14 @@ def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
                                                                 'plant': {'max_command_age': 0.0}}))
     assert result.exit_code == 0, result.message
     applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
+    # On 2 loaded cores the recorder may fall behind the 1 kHz wall clock: drops are counted.
+    dropped = read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped
+    assert len(applied) + dropped == result.plant_status.steps == 1000
     held = [a for a in applied if a.hold]
     for a in applied:
         if not a.hold:
             assert a.fresh and a.command_stamp == a.header.stamp
-    assert result.plant_status.steps_held == len(held) > 0
+    assert 0 < len(held) <= result.plant_status.steps_held <= len(held) + dropped
     assert 'applying the safe hold command' in result.logs['plant'].read_text()
 
 

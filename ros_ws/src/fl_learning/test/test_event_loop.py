@@ -22,7 +22,8 @@ def test_a_late_wait_still_takes_a_message_that_has_arrived():
         publisher.publish(String(data='x'))
         time.sleep(0.5)   # delivered to the subscription by now, not yet taken
         assert received == []
-        assert loop.spin_until(lambda: bool(received), timeout=0.0)
+        # Each late wait serves one ready callback; other events (the node's own) may come first.
+        assert any(loop.spin_until(lambda: bool(received), timeout=0.0) for _ in range(10))
         assert [m.data for m in received] == ['x']
         assert not loop.spin_until(lambda: len(received) > 1, timeout=0.0)   # nothing else came
         loop.destroy()
