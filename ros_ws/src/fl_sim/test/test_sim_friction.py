@@ -28,6 +28,11 @@ def test_friction_is_the_documented_formula_for_any_batch_shape(params):
     assert torque.shape == velocities.shape
     np.testing.assert_allclose(torque, expected, rtol=1e-14, atol=1e-15)
     np.testing.assert_array_equal(friction_torque(params, velocities[1, 2]), torque[1, 2])
+    # To the bit the NumPy expression the simulated runs (and the README's studies) were made with.
+    excess, decay = params.static - params.coulomb, -1.0 / params.stribeck_velocity**2
+    level = params.coulomb + excess * np.exp(velocities * velocities * decay)
+    np.testing.assert_array_equal(
+        torque, params.viscous * velocities + level * np.tanh(velocities * (1.0 / params.smoothing_velocity)))
 
 
 def test_friction_is_odd_and_only_dissipates(params):
