@@ -250,10 +250,9 @@ def solve_passing_interrupts(solver: osqp.OSQP):
     """``solver.solve()``, with a SIGINT that came during it raised again afterwards.
 
     OSQP installs its own SIGINT handler while it solves and ends the solve with status
-    ``interrupted``: the process's handler never saw the signal, so a node asked to stop in the
-    middle of a solve kept running (found in a realtime graph, whose MPC was solving when
-    fl_graph stopped it; its bag was cut short). Raising it again hands it to whatever handler
-    the process has (fl_learning.stop_request in the nodes, KeyboardInterrupt in a script).
+    ``interrupted``, so the process's handler would never see the signal and a node asked to
+    stop during a solve would keep running. Raising it again hands it to whatever handler the
+    process has (fl_learning.stop_request in the nodes, KeyboardInterrupt in a script).
     """
     result = solver.solve(raise_error=False)
     if result.info.status_val == osqp.SolverStatus.OSQP_SIGINT:

@@ -88,9 +88,8 @@ class MpcNode(Node):
 
     def _plan_ready(self) -> None:
         """Plan every tick whose preview is in: oldest first, each waited for (lockstep), or the
-        newest whose preview is in (realtime; older ticks are skipped). Realtime used to wait for
-        the newest tick's preview; with the reference running behind the states it never came
-        in time, and the MPC planned 2 ticks in 6 s."""
+        newest whose preview is in (realtime; older ticks are skipped: waiting for the newest
+        tick's preview never ends while the reference runs behind the states)."""
         while self.ticks:
             if self.mode == 'lockstep':
                 stamp = min(self.ticks)

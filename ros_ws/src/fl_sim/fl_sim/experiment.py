@@ -125,10 +125,10 @@ def run_experiment(names: Sequence[str], duration: float, seed: int, layout: str
     out.mkdir(parents=True, exist_ok=True)
     table = scenarios(duration)
     results: Dict[str, dict] = {}
-    for name in names:
+    for index, name in enumerate(names):
         try:
             results[name] = run_scenario(table[name], duration, seed, layout, out, last,
-                                         ceiling_seconds, check_domain=not results)
+                                         ceiling_seconds, check_domain=index == 0)
         except RuntimeError as error:   # a graph run stopped by a signal ends here too
             raise ExperimentFailed(str(error), results) from error
         except KeyboardInterrupt as error:   # Ctrl-C outside a graph run (ping-pong, analysis)

@@ -20,7 +20,7 @@ Modes:
   gravity plus joint damping, saturated) instead, counts the step as held and says so, when it
   has had no command for ``command_timeout``, or when the newest one answers a state more than
   ``max_command_age`` old: a torque computed for where the arm was then is no longer safe to
-  apply (a controller that lags by 100 ms drove the drive to its limits in most steps).
+  apply (docs/architecture.md, Realtime).
 
 Torques beyond the effort limits are saturated, counted and reported (AppliedCommand.saturated,
 PlantStatus.steps_saturated, the log) — never silently. Invalid commands never reach the arm.
