@@ -19,6 +19,7 @@ from typing import List
 
 import numpy as np
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -41,7 +42,10 @@ def read(seconds: float) -> None:
     """A reader in its own process, for ``seconds``."""
     node = rclpy.create_node('bench_publish_reader')
     node.create_subscription(JointState, TOPIC, lambda data: None, qos.LOOP, raw=True)
-    _spin(_executor(node), seconds)
+    try:
+        _spin(_executor(node), seconds)
+    except ExternalShutdownException:   # the measuring process terminates its readers
+        pass
 
 
 def _executor(node) -> EventsExecutor:

@@ -83,3 +83,12 @@ def test_a_failed_scenario_stops_the_job_and_the_finished_ones_are_still_reporte
     report = (out / 'report.md').read_text()
     assert '**The run stopped: scenario broken failed: plant' in report
     assert '| late or dropped messages (lockstep) | 0 | 0 late, 0 dropped | met |' in report
+
+
+def test_a_directory_that_holds_a_run_is_refused_before_anything_starts(tmp_path, capsys):
+    (tmp_path / 'nominal.mcap').write_bytes(b'an earlier run')
+    with pytest.raises(SystemExit) as exit_info:
+        experiment.main(['--quick', '--out', str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert f'--out {tmp_path} is not empty' in capsys.readouterr().err
+    assert [path.name for path in tmp_path.iterdir()] == ['nominal.mcap']

@@ -152,7 +152,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--quick', action='store_true',
                         help='smoke version: every step of the job on short '
                         'scenarios (too short for the targets)')
-    parser.add_argument('--out', type=Path, help='default runs/<timestamp>')
+    parser.add_argument('--out', type=Path, help='a new or empty directory (default '
+                        'runs/<timestamp>)')
     parser.add_argument('--readme', type=Path, help='README whose generated results section '
                         'to replace with this run\'s')
     parser.add_argument('--render', type=Path, metavar='RUN_DIR', help='run nothing: write the '
@@ -166,6 +167,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     last = args.last or (QUICK['last'] if args.quick else 5.0)
     ceiling_seconds = QUICK['ceiling'] if args.quick else PINGPONG_SECONDS
     out = args.out or Path('runs') / time.strftime('%Y%m%d-%H%M%S')
+    if out.exists() and any(out.iterdir()):
+        parser.error(f'--out {out} is not empty: a run never replaces another run\'s bags, '
+                     'metrics or report; give a new directory')
     try:
         results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last,
                                  ceiling_seconds)
