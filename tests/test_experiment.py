@@ -90,5 +90,5 @@ def test_a_directory_that_holds_a_run_is_refused_before_anything_starts(tmp_path
     with pytest.raises(SystemExit) as exit_info:
         experiment.main(['--quick', '--out', str(tmp_path)])
     assert exit_info.value.code == 2
-    assert f'--out {tmp_path} is not empty' in capsys.readouterr().err
+    assert f'--out {tmp_path} exists and is not an empty directory' in capsys.readouterr().err
     assert [path.name for path in tmp_path.iterdir()] == ['nominal.mcap']

@@ -167,9 +167,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     last = args.last or (QUICK['last'] if args.quick else 5.0)
     ceiling_seconds = QUICK['ceiling'] if args.quick else PINGPONG_SECONDS
     out = args.out or Path('runs') / time.strftime('%Y%m%d-%H%M%S')
-    if out.exists() and any(out.iterdir()):
-        parser.error(f'--out {out} is not empty: a run never replaces another run\'s bags, '
-                     'metrics or report; give a new directory')
+    if out.exists() and not (out.is_dir() and not any(out.iterdir())):
+        parser.error(f'--out {out} exists and is not an empty directory: a run never replaces '
+                     'another run\'s bags, metrics or report; give a new directory')
     try:
         results = run_experiment(args.scenarios, duration, args.seed, args.layout, out, last,
                                  ceiling_seconds)
