@@ -17,7 +17,7 @@ Modes:
 * ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
   ``command_deadline`` into the period for the command answering it, and otherwise applies the
   last one it has (counted as late). It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
-  gravity plus joint damping, saturated) instead, counts the step as held and says so, when it
+  gravity plus joint damping, saturated; fl_sim.safe_hold) instead, counts the step as held and says so, when it
   has had no command for ``command_timeout``, or when the newest one answers a state more than
   ``max_command_age`` old: a torque computed for where the arm was then is no longer safe to
   apply (docs/architecture.md, Realtime).
@@ -50,6 +50,7 @@ from fl_sim.description import iiwa7_urdf
 from fl_sim.encoder import EncoderNoise
 from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
+from fl_sim.safe_hold import hold_torque
 from rclpy.node import Node
 
 
@@ -94,7 +95,6 @@ class PlantNode(Node):
         self.period_ns = round(1e9 / rate)
         self.clock_period_ns = max(self.period_ns, round(clock_period * 1e9))
         self.names = list(self.nominal.joint_names)
-        self.effort_limit = self.nominal.limits.effort
         self.wire = Wire(self.names)
 
         self.state_pub = self.create_publisher(JointState, topics.JOINT_STATES, qos.LOOP)
@@ -265,7 +265,9 @@ class PlantNode(Node):
             why = self._hold_reason(stamp)
             holding = why is not None
             if holding:
-                tau, command_stamp, fresh = self._hold_torque(), None, False
+                q, qd = self.plant.measure()
+                tau = hold_torque(self.nominal, q, qd, self.hold_damping)
+                command_stamp, fresh = None, False
                 self.status.steps_held += 1
             else:
                 command_stamp, tau = self.latest
@@ -310,12 +312,6 @@ class PlantNode(Node):
             return (f'the newest torque command answers a state {age * 1e-6:.1f} ms old (more '
                     f'than max_command_age, {self.max_command_age_ns * 1e-6:g} ms)')
         return None
-
-    def _hold_torque(self) -> np.ndarray:
-        """Safe hold: τ = ĝ(q) − D q̇ with the nominal model, saturated at the effort limits."""
-        q, qd = self.plant.measure()
-        gravity = self.nominal.inverse_dynamics(q, np.zeros_like(q), np.zeros_like(q))
-        return np.clip(gravity - self.hold_damping * qd, -self.effort_limit, self.effort_limit)
 
     def _step(self, tau: np.ndarray, command_stamp: Optional[int], fresh: bool) -> None:
         result = self.plant.step(tau)
@@ -369,8 +365,7 @@ class PlantNode(Node):
             f'finished: {self.plant.k} steps, {sim:.3f} s sim in {wall:.3f} s wall '
             f'(real-time factor {sim / wall:.3f}); commands rejected {self.status.commands_rejected}, '
             f'late {self.status.commands_late}, held {self.status.steps_held}, saturated steps '
-            f'{self.status.steps_saturated}, '
-            f'deadline misses {self.status.deadline_misses}')
+            f'{self.status.steps_saturated}, deadline misses {self.status.deadline_misses}')
 
 
 def main(args=None) -> None:
