@@ -17,10 +17,10 @@ Modes:
 * ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
   ``command_deadline`` into the period for the command answering it, and otherwise applies the
   last one it has (counted as late). It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
-  gravity plus joint damping, saturated; fl_sim.safe_hold) instead, counts the step as held and says so, when it
-  has had no command for ``command_timeout``, or when the newest one answers a state more than
-  ``max_command_age`` old: a torque computed for where the arm was then is no longer safe to
-  apply (docs/architecture.md, Realtime).
+  gravity plus joint damping, saturated; fl_sim.safe_hold) instead, counts the step as held and
+  says so, when it has had no command for ``command_timeout``, or when the newest one answers a
+  state more than ``max_command_age`` old: a torque computed for where the arm was then is no
+  longer safe to apply (docs/architecture.md, Realtime).
 
 Torques beyond the effort limits are saturated, counted and reported (AppliedCommand.saturated,
 PlantStatus.steps_saturated, the log) — never silently. Invalid commands never reach the arm.
