@@ -27,11 +27,11 @@ Defaults (:meth:`FrictionParameters.from_model`):
   such a configuration: fine for its purpose (the ideal regime of the Gramian identity), not for
   realism. A joint at rest creeps under a constant load τ at ≈ τ / (b + τ_s/v_ε) instead of sticking.
 
-Cost: τ_f runs 4 times per RK4 sub-step, 16 times per plant step; as ten NumPy calls on a
-7-vector it cost more than the articulated-body algorithm it feeds. All but the tanh is one
-function compiled by numba. The tanh stays NumPy's: numba's (libm's) differs from it in the
-last bit for about one argument in ten, and the simulated runs, which the README's studies
-reproduce bit for bit, would drift from them.
+Cost: τ_f runs 4 times per RK4 sub-step, 16 times per plant step. The plant evaluates it inside
+its compiled step (:func:`friction_into`, numba's tanh, i.e. libm's); :func:`friction_torque`, for
+everyone else, takes NumPy's tanh and compiles the rest (:func:`_friction`). The two tanh differ in
+the last bit for about one argument in ten, so the plant's τ_f equals :func:`friction_torque` to
+round-off, not to the bit.
 """
 
 from dataclasses import dataclass
@@ -49,7 +49,11 @@ SMOOTHING_VELOCITY = 0.05  # rad/s
 
 @dataclass(frozen=True)
 class FrictionParameters:
-    """Per-joint coefficients of τ_f (module docstring); arrays of shape (n,), SI units."""
+    """Per-joint coefficients of τ_f (module docstring); arrays of shape (n,), SI units.
+
+    ``coefficients`` (5, n), derived: the rows b, τ_c, τ_s − τ_c, −1/v_s², 1/v_ε that
+    :func:`friction_into` takes.
+    """
 
     viscous: np.ndarray
     coulomb: np.ndarray
@@ -70,11 +74,11 @@ class FrictionParameters:
             raise ValueError(f'static (breakaway) friction {self.static} must be >= coulomb {self.coulomb}')
         if (self.stribeck_velocity <= 0).any() or (self.smoothing_velocity <= 0).any():
             raise ValueError('stribeck_velocity and smoothing_velocity must be > 0 rad/s')
-        # Derived constants of friction_torque: 1/v_ε, and the rows b, τ_c, τ_s − τ_c, −1/v_s².
+        # Derived constants of the compiled τ_f: the rows b, τ_c, τ_s − τ_c, −1/v_s², 1/v_ε.
         object.__setattr__(self, '_smoothing_gain', 1.0 / self.smoothing_velocity)
-        object.__setattr__(self, '_coefficients', np.ascontiguousarray(np.stack([
+        object.__setattr__(self, 'coefficients', np.ascontiguousarray(np.stack([
             self.viscous, self.coulomb, self.static - self.coulomb,
-            -1.0 / self.stribeck_velocity**2])))
+            -1.0 / self.stribeck_velocity**2, self._smoothing_gain])))
 
     @property
     def n(self) -> int:
@@ -97,18 +101,31 @@ def friction_torque(params: FrictionParameters, qd: np.ndarray) -> np.ndarray:
     """τ_f(q̇) [N m], elementwise over joints (last axis of ``qd``, any leading batch shape)."""
     qd = np.ascontiguousarray(qd, dtype=float)
     smooth_sign = np.tanh(qd * params._smoothing_gain)
-    return _friction(qd.ravel(), smooth_sign.ravel(), params._coefficients).reshape(qd.shape)
+    return _friction(qd.ravel(), smooth_sign.ravel(), params.coefficients).reshape(qd.shape)
+
+
+@numba.njit(cache=True)
+def friction_into(coefficients: np.ndarray, qd: np.ndarray, out: np.ndarray) -> None:
+    """out = τ_f(q̇) [N m] of the joint velocities ``qd`` (n,), tanh included (numba's);
+    ``coefficients``: :attr:`FrictionParameters.coefficients`."""
+    for j in range(qd.shape[0]):
+        out[j] = _joint_friction(coefficients, j, qd[j], np.tanh(qd[j] * coefficients[4, j]))
 
 
 @numba.njit(cache=True)
 def _friction(qd: np.ndarray, smooth_sign: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
-    """b q̇ + [τ_c + (τ_s − τ_c) exp(−(q̇/v_s)²)] tanh(q̇/v_ε) of the flat velocities ``qd``
-    (joint j = index mod n), given the tanh; ``coefficients`` (4, n): b, τ_c, τ_s − τ_c,
-    −1/v_s². In NumPy's order of operations, so the result is the NumPy expression's to the bit."""
+    """τ_f of the flat velocities ``qd`` (joint j = index mod n), given tanh(q̇/v_ε); in NumPy's
+    order of operations, so the result is the NumPy expression's to the bit."""
     torque = np.empty_like(qd)
-    c, n = coefficients, coefficients.shape[1]
+    n = coefficients.shape[1]
     for i in range(qd.shape[0]):
-        j, v = i % n, qd[i]
-        level = c[1, j] + c[2, j] * np.exp(v * v * c[3, j])
-        torque[i] = c[0, j] * v + level * smooth_sign[i]
+        torque[i] = _joint_friction(coefficients, i % n, qd[i], smooth_sign[i])
     return torque
+
+
+@numba.njit(cache=True)
+def _joint_friction(coefficients: np.ndarray, j: int, v: float, smooth_sign: float) -> float:
+    """b v + [τ_c + (τ_s − τ_c) exp(v² · (−1/v_s²))] smooth_sign of joint j."""
+    c = coefficients
+    level = c[1, j] + c[2, j] * np.exp(v * v * c[3, j])
+    return c[0, j] * v + level * smooth_sign

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fl_sim.friction import SMOOTHING_VELOCITY, FrictionParameters, friction_torque
+from fl_sim.friction import SMOOTHING_VELOCITY, FrictionParameters, friction_into, friction_torque
 from fl_sim.plant import RK4_STABILITY_TARGET, RK4_SUBSTEPS, Plant, PlantConfig
 
 
@@ -33,6 +33,17 @@ def test_friction_is_the_documented_formula_for_any_batch_shape(params):
     level = params.coulomb + excess * np.exp(velocities * velocities * decay)
     np.testing.assert_array_equal(
         torque, params.viscous * velocities + level * np.tanh(velocities * (1.0 / params.smoothing_velocity)))
+
+
+def test_the_compiled_friction_of_the_plant_step_equals_it_to_round_off(params):
+    """friction_into (numba's tanh, inside the compiled plant step) against friction_torque."""
+    velocities = np.concatenate([np.random.default_rng(1).uniform(-1, 1, (2000, 7)), np.zeros((1, 7))])
+    expected = friction_torque(params, velocities)
+    compiled = np.empty_like(velocities)
+    for row, qd in zip(compiled, velocities):
+        friction_into(params.coefficients, qd, row)
+    np.testing.assert_allclose(compiled, expected, rtol=1e-15, atol=0)
+    print(f'bit-equal in {np.mean(compiled == expected):.1%} of {expected.size} torques')
 
 
 def test_friction_is_odd_and_only_dissipates(params):
