@@ -14,6 +14,11 @@ over [t_k, t_k + T). Two integrators advance it by one period T:
 
 Both return the start-of-step acceleration a_k as well (rk4 gets it free from its first stage).
 Units: T [s], q [rad], q̇ [rad/s], q̈ [rad/s²].
+
+:func:`zoh_exact` and :func:`rk4` take any a(q, q̇) from Python. :func:`zoh_exact_chain` and
+:func:`rk4_chain` are the same methods, in the same order of operations, for the arm's
+a = ABA(q, q̇, τ_k − τ_f(q̇)) (:mod:`fl_sim.chain_dynamics`, :func:`fl_sim.friction.friction_into`):
+the whole period is one compiled call.
 """
 
 from typing import Callable
@@ -22,6 +27,8 @@ import numba
 import numpy as np
 
 from fl_learning.double_integrator import step as double_integrator_step
+from fl_sim.chain_dynamics import aba, workspace
+from fl_sim.friction import friction_into
 
 Acceleration = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """a(q, q̇) → q̈ with the held torque baked in."""
@@ -90,3 +97,59 @@ def _rk4_stage(work: np.ndarray, qdd: np.ndarray, stage: int, h: float) -> None:
 
 
 INTEGRATORS: dict[str, Callable[..., Step]] = {'zoh_exact': zoh_exact, 'rk4': rk4}
+
+#: Rows of the ``out`` array of the compiled integrators: q_{k+1}, q̇_{k+1}, a_k, τ_f(q̇_k).
+CHAIN_ROWS = 4
+
+
+@numba.njit(cache=True)
+def _chain_acceleration(joints: np.ndarray, gravity: np.ndarray, friction: np.ndarray | None,
+                        tau: np.ndarray, q: np.ndarray, qd: np.ndarray, torque_friction: np.ndarray,
+                        qdd: np.ndarray, load: np.ndarray, work: np.ndarray) -> None:
+    """qdd = ABA(q, q̇, τ − τ_f(q̇)), and τ_f(q̇) into ``torque_friction`` (zeros if ``friction`` is
+    None); ``load`` (n,) receives τ − τ_f, ``work`` is :func:`aba`'s."""
+    if friction is None:
+        torque_friction[:] = 0.0
+    else:
+        friction_into(friction, qd, torque_friction)
+    for j in range(q.shape[0]):
+        load[j] = tau[j] - torque_friction[j]
+    aba(joints, gravity, q, qd, load, qdd, work)
+
+
+@numba.njit(cache=True)
+def zoh_exact_chain(joints: np.ndarray, gravity: np.ndarray, friction: np.ndarray | None,
+                    tau: np.ndarray, q: np.ndarray, qd: np.ndarray, period: float, out: np.ndarray) -> None:
+    """:func:`zoh_exact` of the arm: ``out`` (CHAIN_ROWS, n) gets q_{k+1}, q̇_{k+1}, a_k, τ_f(q̇_k).
+
+    ``joints``, ``gravity``: :class:`fl_sim.chain_dynamics.SerialChain`'s; ``friction``:
+    :attr:`fl_sim.friction.FrictionParameters.coefficients`, or None without friction; τ_k ``tau``
+    [N m] held over the period T = ``period`` [s]."""
+    n = q.shape[0]
+    _chain_acceleration(joints, gravity, friction, tau, q, qd, out[3], out[2], np.empty(n), workspace(n))
+    for j in range(n):
+        out[0, j] = q[j] + period * qd[j] + 0.5 * period**2 * out[2, j]
+        out[1, j] = qd[j] + period * out[2, j]
+
+
+@numba.njit(cache=True)
+def rk4_chain(joints: np.ndarray, gravity: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
+              q: np.ndarray, qd: np.ndarray, period: float, substeps: int, out: np.ndarray) -> None:
+    """:func:`rk4` of the arm on ``substeps`` sub-steps (arguments as :func:`zoh_exact_chain`'s)."""
+    n = q.shape[0]
+    h = period / substeps
+    work = workspace(n)
+    stages = np.empty((_STAGE_ROWS, n))
+    stages[0] = stages[2] = q
+    stages[1] = stages[3] = qd
+    qdd, torque_friction, load = np.empty(n), np.empty(n), np.empty(n)
+    for substep in range(substeps):
+        for stage in range(4):
+            _chain_acceleration(joints, gravity, friction, tau, stages[2], stages[3], torque_friction, qdd,
+                                load, work)
+            if substep == 0 and stage == 0:
+                out[2] = qdd
+                out[3] = torque_friction
+            _rk4_stage(stages, qdd, stage, h)
+    out[0] = stages[0]
+    out[1] = stages[1]

@@ -1,9 +1,13 @@
 """ZOH integrators: exactness, RK4 order, energy conservation and dissipation of the falling arm."""
 
 import numpy as np
+import pinocchio as pin
+import pytest
 
 from fl_learning.double_integrator import step
-from fl_sim.integrators import rk4, zoh_exact
+from fl_sim.chain_dynamics import SerialChain
+from fl_sim.friction import FrictionParameters, friction_torque
+from fl_sim.integrators import CHAIN_ROWS, rk4, rk4_chain, zoh_exact, zoh_exact_chain
 from fl_sim.plant import Plant, PlantConfig
 
 T = 1e-3
@@ -41,6 +45,29 @@ def test_rk4_is_fourth_order():
     errors = [abs(rk4(pendulum, q, qd, 1.0, s)[0] - reference)[0] for s in (32, 64, 128)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     np.testing.assert_allclose(orders, 4.0, atol=0.3)
+
+
+@pytest.mark.parametrize('friction_enabled', [True, False])
+def test_the_compiled_integrators_of_the_arm_equal_the_python_ones(iiwa, friction_enabled):
+    """rk4_chain / zoh_exact_chain against rk4 / zoh_exact of pin.aba(q, q̇, τ − τ_f(q̇))."""
+    params = FrictionParameters.from_model(iiwa) if friction_enabled else None
+    chain, tau = SerialChain.from_model(iiwa.model), np.array([5.0, 60.0, 2.0, -20.0, 1.0, 0.5, 0.1])
+
+    def acceleration(q, qd):
+        friction = 0.0 if params is None else friction_torque(params, qd)
+        return pin.aba(iiwa.model, iiwa.data, q, qd, tau - friction).copy()
+
+    coefficients = None if params is None else params.coefficients
+    for substeps in (1, 4, 9):
+        out = np.empty((CHAIN_ROWS, 7))
+        rk4_chain(chain.joints, chain.gravity, coefficients, tau, POSE, 0.1 * POSE, T, substeps, out)
+        for got, expected in zip(out, rk4(acceleration, POSE, 0.1 * POSE, T, substeps)):
+            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    zoh_exact_chain(chain.joints, chain.gravity, coefficients, tau, POSE, 0.1 * POSE, T, out)
+    for got, expected in zip(out, zoh_exact(acceleration, POSE, 0.1 * POSE, T)):
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    friction = np.zeros(7) if params is None else friction_torque(params, 0.1 * POSE)
+    np.testing.assert_allclose(out[3], friction, rtol=1e-15, atol=0)
 
 
 def energy(model, q, qd):
