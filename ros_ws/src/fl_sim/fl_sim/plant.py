@@ -27,24 +27,36 @@ uses s_k = max(``substeps``, ⌈T λ_k / ``RK4_STABILITY_TARGET``⌉) sub-steps,
 at (q_k, true model) — a deterministic function of the state. The minimum, 4 sub-steps (h = 250 µs),
 keeps the energy of the freely falling arm without friction within 1e-6 relative over 10 s (tests,
 bench); along the task the minimum is what runs.
+
+A step is one compiled call (:func:`_advance`): saturation, the integrator's stages with τ_f and
+the articulated-body algorithm of :mod:`fl_sim.chain_dynamics` (built once from the models'
+constants), and the ground truth's two inverse dynamics. It equals the same step on Pinocchio
+(``pin.aba``, ``pin.rnea``, :func:`fl_sim.friction.friction_torque`) to round-off; a model with a
+joint the compiled dynamics lack runs on Pinocchio. The plant checks the two agree on one step when
+it is built: numba's on-disk cache does not notice edits of compiled functions in other modules, and
+a stale compiled step must not run silently.
 """
 
 from dataclasses import dataclass
+from typing import Sequence
 
+import numba
 import numpy as np
 import pinocchio as pin
 
 from fl_learning.robot_model import RobotModel
 from fl_learning.validation import finite_vector
+from fl_sim.chain_dynamics import SerialChain, UnsupportedModel, rnea, workspace
 from fl_sim.encoder import Encoder, EncoderNoise
 from fl_sim.friction import FrictionParameters, friction_torque
-from fl_sim.integrators import INTEGRATORS, rk4
+from fl_sim.integrators import CHAIN_ROWS, INTEGRATORS, rk4_chain, zoh_exact_chain
 from fl_sim.payload import Payload, with_payload
 from fl_sim.true_model import perturbed_model
 
 RK4_SUBSTEPS = 4
 RK4_STABILITY_TARGET = 2.0  # h|λ| kept at most this (RK4: < 2.78 on the real axis)
 STIFFNESS_REFRESH = 0.01    # rad: re-evaluate the friction stiffness after moving this far
+AGREEMENT = 1e-9            # compiled vs Pinocchio step at construction: rad, rad/s, N m (relative)
 
 
 @dataclass(frozen=True)
@@ -107,13 +119,18 @@ class StepResult:
 
 
 class Plant:
-    """The simulated arm. Holds the true model (for integration) and the nominal one (ground truth)."""
+    """The simulated arm. Holds the true model (for integration) and the nominal one (ground truth).
+
+    The compiled step reads the models' constants once, when the plant is built: later edits of
+    ``true_model``, ``loaded_model`` or ``nominal`` do not reach it.
+    """
 
     def __init__(self, nominal: RobotModel, config: PlantConfig = PlantConfig()) -> None:
         """Build the true arm from ``nominal`` by the seeded perturbation of ``config``.
 
         :raises ValueError: on friction parameters or initial states of the wrong size, or a model
             without positive effort limits.
+        :raises RuntimeError: if the compiled step disagrees with Pinocchio (module docstring).
         """
         if (nominal.limits.effort <= 0.0).any():
             raise ValueError(f'every joint needs a positive effort limit, got {nominal.limits.effort}')
@@ -139,6 +156,9 @@ class Plant:
             self.friction.viscous + self.friction.static / self.friction.smoothing_velocity))
         self._stiffness_at = self._stiffness_model = None
         self._stiffness_substeps = config.substeps
+        self._chains = _compiled_chains(nominal, self.true_model, self.loaded_model)
+        if self._chains is not None:
+            self._check_compiled()
         self._encoder = Encoder(config.encoder_noise, np.random.default_rng(encoder_seed))
         self._reading = self._encoder.read(self.q, self.qd)
 
@@ -171,9 +191,11 @@ class Plant:
         """What the a priori model misses at (q, q̇, q̈) in the current step [N m]:
         (M − M̂) q̈ + (η − η̂) + τ_f = RNEA_true(q, q̇, q̈) − RNEA_nominal(q, q̇, q̈) + τ_f(q̇),
         the f of exact FL (eq. 10), independent of τ. ``friction``: τ_f(q̇) if already known."""
-        true = self.dynamics_model
-        if friction is None:
-            friction = self.friction_torque(qd)
+        return self._mismatch(self.dynamics_model, q, qd, qdd,
+                              self.friction_torque(qd) if friction is None else friction)
+
+    def _mismatch(self, true: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                  friction: np.ndarray) -> np.ndarray:
         return (pin.rnea(true.model, true.data, q, qd, qdd)
                 - pin.rnea(self.nominal.model, self.nominal.data, q, qd, qdd) + friction)
 
@@ -188,7 +210,7 @@ class Plant:
         if root is None or self.config.integrator != 'rk4':
             return self.config.substeps
         if (self._stiffness_at is None or model is not self._stiffness_model
-                or np.abs(self.q - self._stiffness_at).max() > STIFFNESS_REFRESH):
+                or _moved(self.q, self._stiffness_at, STIFFNESS_REFRESH)):
             inverse = np.linalg.inv(model.mass_matrix(self.q))
             stiffness = np.linalg.eigvalsh(root[:, None] * inverse * root[None, :])[-1]
             self._stiffness_substeps = max(self.config.substeps, int(np.ceil(
@@ -202,35 +224,149 @@ class Plant:
         :raises ValueError: if ``tau_command`` has the wrong shape or is not finite (state unchanged).
         :raises FloatingPointError: if the integration produced a non-finite state (state unchanged).
         """
-        tau = finite_vector('tau_command', tau_command, self.nominal.n)
-        effort = self.nominal.limits.effort
-        tau_applied = np.clip(tau, -effort, effort)
-        true = self.dynamics_model
-        model, data = true.model, true.data
-
-        def acceleration(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-            return pin.aba(model, data, q, qd, tau_applied - self.friction_torque(qd))
-
+        # A copy: own, writable and contiguous, the one array type _advance is compiled for.
+        tau = finite_vector('tau_command', tau_command, self.nominal.n).copy()
+        attached = self.payload_attached
+        true = self.loaded_model if attached else self.true_model
         substeps = self.substeps(true)
-        q_next, qd_next, qdd_start = self._integrate(acceleration, self.q, self.qd, self.config.period,
-                                                     substeps)
-        if not (np.isfinite(q_next).all() and np.isfinite(qd_next).all()):
+        if self._chains is None:
+            values, saturated, finite = self._pinocchio_step(true, self.q, self.qd, tau, substeps)
+        else:
+            values, saturated, finite = self._compiled_step(self._chains[2 if attached else 1], self.q,
+                                                            self.qd, tau, substeps)
+        if not finite:
             raise FloatingPointError(f'integration diverged at t = {self.t} s (state kept at t_k)')
-        friction = self.friction_torque(self.qd)
-        mismatch = self.mismatch_torque(self.q, self.qd, qdd_start, friction)
-        result = StepResult(k=self.k, t=self.t, tau_applied=tau_applied, saturated=np.abs(tau) > effort,
-                            qdd_mean=(qd_next - self.qd) / self.config.period, qdd_start=qdd_start,
-                            mismatch_torque=mismatch, friction_torque=friction, position=self.q,
-                            velocity=self.qd, payload_attached=self.payload_attached,
-                            substeps=substeps)
+        q_next, qd_next, qdd_start, friction, mismatch, tau_applied, qdd_mean = values
+        result = StepResult(k=self.k, t=self.t, tau_applied=tau_applied, saturated=saturated,
+                            qdd_mean=qdd_mean, qdd_start=qdd_start, mismatch_torque=mismatch,
+                            friction_torque=friction, position=self.q, velocity=self.qd,
+                            payload_attached=attached, substeps=substeps)
         self.q, self.qd = q_next, qd_next
         self.k += 1
         self._reading = self._encoder.read(self.q, self.qd)
         return result
 
+    def _compiled_step(self, chain: SerialChain, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                       substeps: int) -> '_Step':
+        """One step from (q, q̇) on ``chain`` by :func:`_advance`."""
+        nominal, n = self._chains[0], self.nominal.n
+        values, saturated = np.empty((_ROWS, n)), np.empty(n, dtype=bool)
+        finite = _advance(chain.joints, chain.gravity, nominal.joints, nominal.gravity,
+                          None if self.friction is None else self.friction.coefficients,
+                          self.nominal.limits.effort, tau, q, qd, self.config.period, substeps,
+                          self.config.integrator == 'zoh_exact', values, saturated)
+        return values, saturated, finite
+
+    def _pinocchio_step(self, true: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                        substeps: int) -> '_Step':
+        """:meth:`_compiled_step` on Pinocchio and :func:`friction_torque`, from Python."""
+        effort = self.nominal.limits.effort
+        tau_applied = np.clip(tau, -effort, effort)
+        model, data = true.model, true.data
+
+        def acceleration(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            return pin.aba(model, data, q, qd, tau_applied - self.friction_torque(qd))
+
+        q_next, qd_next, qdd_start = self._integrate(acceleration, q, qd, self.config.period, substeps)
+        friction = self.friction_torque(qd)
+        values = (q_next, qd_next, qdd_start, friction, self._mismatch(true, q, qd, qdd_start, friction),
+                  tau_applied, (qd_next - qd) / self.config.period)
+        return values, np.abs(tau) > effort, bool(np.isfinite(q_next).all() and np.isfinite(qd_next).all())
+
+    def _check_compiled(self) -> None:
+        """Compare a probe step (from q_0, q̇ = 0.3 rad/s on every joint, under the nominal gravity
+        torque) on the compiled dynamics with the same step on Pinocchio, for each true model.
+
+        :raises RuntimeError: if they differ by more than ``AGREEMENT`` (module docstring).
+        """
+        n = self.nominal.n
+        qd, substeps = np.full(n, 0.3), self.config.substeps
+        tau = self.nominal.nonlinear_effects(self.q, np.zeros(n))
+        for chain, true in zip(self._chains[1:], (self.true_model, self.loaded_model)):
+            if true is None:
+                continue
+            compiled = self._compiled_step(chain, self.q, qd, tau, substeps)[0]
+            reference = self._pinocchio_step(true, self.q, qd, tau, substeps)[0]
+            for name, got, expected in zip(('q', 'qd', 'qdd_start', 'friction', 'mismatch'), compiled,
+                                           reference):
+                if not np.abs(got - expected).max() <= AGREEMENT * max(1.0, np.abs(expected).max()):
+                    raise RuntimeError(f'the compiled plant step disagrees with Pinocchio in {name}: '
+                                       f'{got} vs {expected}. A stale numba cache? (it misses edits of '
+                                       'other modules) Delete fl_sim/__pycache__/*.nb[ci] and retry')
+
+
+#: Rows of _advance's values: q_{k+1}, q̇_{k+1}, a_k, τ_f(q̇_k) (the integrator's), then the
+#: mismatch torque, τ_k, (q̇_{k+1} − q̇_k)/T.
+_ROWS = CHAIN_ROWS + 3
+
+_Step = tuple[Sequence[np.ndarray], np.ndarray, bool]
+"""A step's values (the rows of ``_ROWS``), saturation mask and whether q_{k+1}, q̇_{k+1} are finite."""
+
+
+def _compiled_chains(nominal: RobotModel, true: RobotModel, loaded: RobotModel | None
+                     ) -> tuple[SerialChain, SerialChain, SerialChain | None] | None:
+    """(nominal, true, loaded) chains for the compiled step, or None if one is unsupported."""
+    try:
+        return (SerialChain.from_model(nominal.model), SerialChain.from_model(true.model),
+                None if loaded is None else SerialChain.from_model(loaded.model))
+    except UnsupportedModel:
+        return None
+
+
+@numba.njit(cache=True)
+def _advance(joints: np.ndarray, gravity: np.ndarray, nominal_joints: np.ndarray,
+             nominal_gravity: np.ndarray, friction: np.ndarray | None, effort: np.ndarray,
+             command: np.ndarray, q: np.ndarray, qd: np.ndarray, period: float, substeps: int,
+             exact: bool, values: np.ndarray, saturated: np.ndarray) -> bool:
+    """One plant step on the compiled dynamics: τ_k = clip(τ_cmd, −τ_max, τ_max) held over the period
+    (``zoh_exact`` if ``exact``, else ``rk4`` on ``substeps``), and its ground truth into ``values``
+    (_ROWS, n), the saturation mask into ``saturated``. Returns whether q_{k+1}, q̇_{k+1} are finite."""
+    n = q.shape[0]
+    tau = values[CHAIN_ROWS + 1]
+    for j in range(n):
+        tau[j] = min(max(command[j], -effort[j]), effort[j])
+        saturated[j] = abs(command[j]) > effort[j]
+    if exact:
+        zoh_exact_chain(joints, gravity, friction, tau, q, qd, period, values[:CHAIN_ROWS])
+    else:
+        rk4_chain(joints, gravity, friction, tau, q, qd, period, substeps, values[:CHAIN_ROWS])
+    finite = np.isfinite(values[:2]).all()
+    # The last row holds RNEA_nominal until it becomes (q̇_{k+1} − q̇_k)/T.
+    qdd_start, mismatch, last = values[2], values[CHAIN_ROWS], values[CHAIN_ROWS + 2]
+    work = workspace(n)
+    rnea(joints, gravity, q, qd, qdd_start, mismatch, work)
+    rnea(nominal_joints, nominal_gravity, q, qd, qdd_start, last, work)
+    for j in range(n):
+        mismatch[j] = mismatch[j] - last[j] + values[3, j]
+        last[j] = (values[1, j] - qd[j]) / period
+    return finite
+
+
+@numba.njit(cache=True)
+def _moved(q: np.ndarray, anchor: np.ndarray, distance: float) -> bool:
+    """Whether max_j |q_j − anchor_j| > ``distance``."""
+    for j in range(q.shape[0]):
+        if abs(q[j] - anchor[j]) > distance:
+            return True
+    return False
+
 
 def warm_up() -> None:
-    """Compile the plant step's loops (friction, RK4 stages) now, or load them from numba's cache,
-    so that no plant process compiles them while the graph starts (``scripts/setup``)."""
+    """Compile the plant step (both integrators, with and without friction) and the stiffness check
+    now, or load them from numba's cache, so that no plant process compiles them while the graph
+    starts (``scripts/setup``): a one-joint arm steps twice in each configuration."""
+    model = pin.Model()
+    joint = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), 'joint', np.ones(1), np.ones(1),
+                           -np.ones(1), np.ones(1))
+    model.appendBodyToJoint(joint, pin.Inertia(1.0, np.ones(3), np.eye(3)), pin.SE3.Identity())
+    model.addBodyFrame('link', joint, pin.SE3.Identity(), model.addJointFrame(joint))
+    arm = RobotModel(model)
     friction = FrictionParameters(*np.ones((5, 1)))
-    rk4(lambda q, qd: -friction_torque(friction, qd), np.zeros(1), np.ones(1), 1e-3, 1)
+    for integrator in INTEGRATORS:
+        for enabled in (True, False):
+            config = PlantConfig(integrator=integrator, friction=friction, friction_enabled=enabled)
+            plant = Plant(arm, config)
+            for _ in range(2):
+                plant.step(np.zeros(1))
+    chain, zero = SerialChain.from_model(model), np.zeros(1)
+    chain.inverse_dynamics(zero, zero, chain.forward_dynamics(zero, zero, zero))
