@@ -38,6 +38,7 @@ a stale compiled step must not run silently.
 """
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numba
@@ -290,9 +291,10 @@ class Plant:
             for name, got, expected in zip(('q', 'qd', 'qdd_start', 'friction', 'mismatch'), compiled,
                                            reference):
                 if not np.abs(got - expected).max() <= AGREEMENT * max(1.0, np.abs(expected).max()):
+                    cache = Path(__file__).parent / '__pycache__'
                     raise RuntimeError(f'the compiled plant step disagrees with Pinocchio in {name}: '
-                                       f'{got} vs {expected}. A stale numba cache? (it misses edits of '
-                                       'other modules) Delete fl_sim/__pycache__/*.nb[ci] and retry')
+                                       f'{got} vs {expected}. A stale numba cache (it misses edits of '
+                                       f'other modules)? Delete {cache}/*.nbi and *.nbc and retry')
 
 
 #: Rows of _advance's values: q_{k+1}, q̇_{k+1}, a_k, τ_f(q̇_k) (the integrator's), then the
