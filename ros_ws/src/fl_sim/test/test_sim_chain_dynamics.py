@@ -24,7 +24,11 @@ def mixed_chain(seed: int = 0) -> pin.Model:
     """Every joint kind the compiled dynamics implement, at random placements, with random links,
     armature and a gravity that is not along z."""
     rng = np.random.default_rng(seed)
-    unit = lambda: (lambda v: v / np.linalg.norm(v))(rng.normal(size=3))  # noqa: E731
+
+    def unit():
+        axis = rng.normal(size=3)
+        return axis / np.linalg.norm(axis)
+
     kinds = [pin.JointModelRX(), pin.JointModelRevoluteUnaligned(*unit()), pin.JointModelPZ(),
              pin.JointModelRY(), pin.JointModelPrismaticUnaligned(*unit()), pin.JointModelPX(),
              pin.JointModelRZ(), pin.JointModelPY()]

@@ -60,25 +60,28 @@ class ReferencePlant:
         truth = dict(tau_applied=tau, qdd_start=start, qdd_mean=(qd_next - qd) / period,
                      friction_torque=friction, mismatch_torque=mismatch)
         self.q, self.qd = q_next, qd_next
-        return truth
+        return truth, np.abs(command) > effort
 
 
-def run_both(plant: Plant, steps: int, command) -> float:
+def run_both(plant: Plant, steps: int, command) -> tuple[float, int]:
     """Closed loops of ``plant`` and its :class:`ReferencePlant`, each commanded from its own state;
-    ground truth compared every step. Returns the largest |q − q_reference| [rad]."""
+    ground truth compared every step. Returns the largest |x − x_reference| [rad, rad/s] and how
+    many steps saturated."""
     reference = ReferencePlant(plant)
-    worst = 0.0
+    worst, saturated = 0.0, 0
     for k in range(steps):
         t = plant.t
         result = plant.step(command(k, t, plant.q, plant.qd))
-        truth = reference.step(command(k, t, reference.q, reference.qd),
-                               plant.loaded_model if result.payload_attached else plant.true_model,
-                               result.substeps)
+        truth, saturated_reference = reference.step(
+            command(k, t, reference.q, reference.qd),
+            plant.loaded_model if result.payload_attached else plant.true_model, result.substeps)
+        np.testing.assert_array_equal(result.saturated, saturated_reference, err_msg=f'step {k}')
         for name, expected in truth.items():
             np.testing.assert_allclose(getattr(result, name), expected, rtol=TOLERANCE, atol=TOLERANCE,
                                        err_msg=f'{name} at step {k}')
         worst = max(worst, np.abs(plant.q - reference.q).max(), np.abs(plant.qd - reference.qd).max())
-    return worst
+        saturated += result.saturated.any()
+    return worst, saturated
 
 
 def feedback_linearization(model, task):
@@ -96,7 +99,7 @@ def test_paper_task_under_feedback_linearization_follows_the_reference_plant(iiw
     """20 % deviation and friction, 2 s: the same states to 1e-9 rad and rad/s, the same ground truth."""
     plant = Plant(iiwa, on_task(iiwa_task, integrator=integrator))
     start = plant.q.copy()
-    worst = run_both(plant, STEPS, feedback_linearization(iiwa, iiwa_task))
+    worst, _ = run_both(plant, STEPS, feedback_linearization(iiwa, iiwa_task))
     print(f'{integrator}: max |x - x_reference| over {STEPS} steps = {worst:.1e}')
     assert worst <= TOLERANCE
     assert np.abs(plant.q - start).max() > 0.3  # the arm did travel along the task
@@ -107,9 +110,13 @@ def test_payload_friction_off_and_saturation_follow_the_reference_plant(iiwa, ii
     payload = Payload(mass=3.0, com=np.array([0.0, 0.0, 0.05]), attach_time=0.2)
     plant = Plant(iiwa, on_task(iiwa_task, payload=payload, friction_enabled=False))
     law = feedback_linearization(iiwa, iiwa_task)
-    boosted = lambda k, t, q, qd: law(k, t, q, qd) * (1.0 if k % 50 else 20.0)  # noqa: E731
-    assert run_both(plant, 500, boosted) <= TOLERANCE
-    assert plant.payload_attached
+
+    def boosted(k, t, q, qd):
+        return law(k, t, q, qd) * (1.0 if k % 50 else 20.0)
+
+    worst, saturated = run_both(plant, 500, boosted)
+    assert worst <= TOLERANCE
+    assert saturated == 10 and plant.payload_attached
 
 
 def test_another_arm_in_open_loop_follows_the_reference_plant(ur5):
@@ -117,8 +124,14 @@ def test_another_arm_in_open_loop_follows_the_reference_plant(ur5):
     q0 = np.array([0.3, -1.2, 1.0, -0.8, 1.2, 0.2])
     friction = FrictionParameters(*(np.full(6, value) for value in (0.2, 0.3, 0.45, 0.2, 0.05)))
     plant = Plant(ur5, PlantConfig(initial_q=q0, friction=friction))
-    torque = lambda k, t, q, qd: ur5.nonlinear_effects(q0, np.zeros(6)) + 5.0 * np.sin(7.0 * t)  # noqa: E731
-    assert run_both(plant, 500, torque) <= TOLERANCE
+    hold = ur5.nonlinear_effects(q0, np.zeros(6))
+
+    def torque(k, t, q, qd):
+        return hold + 5.0 * np.sin(7.0 * t)
+
+    worst, _ = run_both(plant, 500, torque)
+    assert worst <= TOLERANCE
+    assert np.abs(plant.q - q0).max() > 0.01
 
 
 def test_a_model_the_compiled_dynamics_lack_runs_on_pinocchio(iiwa, iiwa_task, monkeypatch):
