@@ -19,6 +19,7 @@ from typing import Dict, Tuple, Union
 import numpy as np
 from scipy.linalg import solve_triangular
 
+from .expansion import KernelExpansion
 from .hyperparameters import Hyperparameters
 from .kernel import SquaredExponentialARD
 from .samples import ADDED, UpdateResult, check_batch, check_query, rejected, sample_problem
@@ -97,6 +98,11 @@ class ExactGP:
         whitened = self._solve_factor(k)
         variance = self._signal[:, None] - np.einsum('nmb,nmb->nb', whitened, whitened)
         return mean, np.clip(variance.T, 0.0, self._signal)
+
+    def expansions(self) -> Tuple[KernelExpansion]:
+        """The mean as one kernel expansion over the training inputs, α = K_y⁻¹ y (copies)."""
+        return (KernelExpansion(self.hyperparameters.length_scales, self._signal,
+                                self._inputs[:self._size], self._weights()),)
 
     def update(self, x: np.ndarray, y: np.ndarray) -> UpdateResult:
         """Append one sample (O(N²)); rejected with a reason if invalid or at capacity."""

@@ -17,9 +17,11 @@ from typing import Optional, Tuple, Union
 import numpy as np
 
 from .exact import ExactConfig
+from .features import InputFeatures
 from .fit import FitConfig
 from .hyperparameters import Hyperparameters
 from .normalization import Normalization
+from .posterior_mean import PosteriorMean
 from .refit import MODEL_KINDS, FitOutcome, FitProblem, Model, new_model, solve_fit
 from .residual import ResidualModel
 from .samples import QUEUED, REJECTED, REPLACED, ADDED, UpdateResult, rejected, sample_problem
@@ -168,8 +170,9 @@ class OnlineLearner:
         self.n_joints = n_joints
         self.dim = 3 * n_joints
         self.config = config
-        self.model_dim = self.dim + (n_joints if config.velocity_feature_width else 0)
         self.normalization = Normalization.create(self.dim, n_joints, input_scales, output_scales)
+        self.features = InputFeatures(self.normalization, config.velocity_feature_width)
+        self.model_dim = self.features.dim
         self._warm_start = hyperparameters is not None
         if hyperparameters is None:
             hyperparameters = Hyperparameters.default(n_joints, self.model_dim)
@@ -237,14 +240,12 @@ class OnlineLearner:
             self.model.predict_batch(self.model_inputs(np.asarray(inputs, dtype=float))))
 
     def model_inputs(self, x: np.ndarray) -> np.ndarray:
-        """The GP's input for X = (q, q̇, q̈) (3n,) or a batch (N, 3n): X / s_x, followed by
-        tanh(q̇ / w) if ``velocity_feature_width`` w is set."""
-        scaled = self.normalization.inputs(x)
-        width = self.config.velocity_feature_width
-        if not width:
-            return scaled
-        n = self.n_joints
-        return np.concatenate([scaled, np.tanh(x[..., n:2 * n] * (1.0 / width))], axis=-1)
+        """The GP's input φ(x) for X = (q, q̇, q̈) (3n,) or a batch (N, 3n) (:mod:`.features`)."""
+        return self.features(x)
+
+    def posterior_mean(self) -> PosteriorMean:
+        """A snapshot of the model's mean f, predicting as :meth:`predict` does (copies)."""
+        return PosteriorMean(self.features, self.model.expansions())
 
     @property
     def residual_rms(self) -> np.ndarray:

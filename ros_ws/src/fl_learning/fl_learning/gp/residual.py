@@ -47,6 +47,10 @@ class ResidualModel:
         delta = getattr(self.delta, method)(x, return_variance)
         return (base + delta[0], delta[1]) if return_variance else base + delta
 
+    def expansions(self) -> tuple:
+        """``base``'s kernel expansions, then ``delta``'s: their sum is the mean."""
+        return self.base.expansions() + self.delta.expansions()
+
     def residual_targets(self, inputs: np.ndarray, outputs: np.ndarray) -> np.ndarray:
         """y − f_base(x) of N samples: what ``delta`` learns."""
         return outputs - self.base.predict_batch(inputs)

@@ -83,6 +83,7 @@ from typing import Dict, NamedTuple, Tuple, Union
 import numba
 import numpy as np
 
+from .expansion import KernelExpansion
 from .hyperparameters import Hyperparameters
 from .kernel import CrossWorkspace, SquaredExponentialARD
 from .samples import (ABSORBED, ADDED, REPLACED, UpdateResult, check_batch, check_query, rejected,
@@ -234,6 +235,12 @@ class SparseOnlineGP:
             if return_variance:
                 variance[rows] = self._variance(np.einsum('nbm,nbm->bn', k @ self._covariance, k))
         return (mean, variance) if return_variance else mean
+
+    def expansions(self) -> Tuple[KernelExpansion]:
+        """The mean as one kernel expansion over the active points, in slot order (copies)."""
+        active = self._active
+        return (KernelExpansion(self.hyperparameters.length_scales, self._signal,
+                                self._inputs[active], self._alpha[:, active]),)
 
     def _variance(self, quadratic: np.ndarray) -> np.ndarray:
         """σ²(x) = σ_f² + kᵀ C k, clipped to [0, σ_f²]."""
