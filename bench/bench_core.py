@@ -65,8 +65,8 @@ def time_plant_steps(nominal: RobotModel, repeat: int) -> dict:
         hold = nominal.nonlinear_effects(q0, np.zeros(7))
         step = summary_us(time_calls_us(lambda: plant.step(hold), repeat, warmup=20))
         loop_plant = Plant(nominal, dataclasses.replace(config, initial_q=q0, initial_qd=qd0))
-        run_closed_loop(loop_plant, CompensatedFL(nominal, None), TASK, 20)
-        loop = summary_us(time_calls_us(lambda: run_closed_loop(loop_plant, CompensatedFL(nominal, None), TASK, 1), repeat, warmup=20))
+        run_closed_loop(loop_plant, CompensatedFL(nominal), None, TASK, 20)
+        loop = summary_us(time_calls_us(lambda: run_closed_loop(loop_plant, CompensatedFL(nominal), None, TASK, 1), repeat, warmup=20))
         figures[label] = {'plant_step': step, 'closed_loop_step': loop}
     print_table('plant step and full in-process closed-loop step [µs]',
                 ['integrator', 'plant p50', 'plant p99', 'loop p50', 'loop p99'],
@@ -84,7 +84,7 @@ def gramian_accuracy(nominal: RobotModel, steps: int) -> dict:
     for integrator in ('zoh_exact', 'rk4'):
         q0, qd0, _ = TASK.reference.sample(0.0)
         plant = Plant(nominal, PlantConfig(integrator=integrator, initial_q=q0, initial_qd=qd0))
-        log = run_closed_loop(plant, CompensatedFL(nominal, None), TASK, steps)
+        log = run_closed_loop(plant, CompensatedFL(nominal), None, TASK, steps)
         to_mean = np.abs(log.qdd_gramian - log.qdd_mean)
         to_start = np.abs(log.qdd_gramian - log.qdd_start)
         error = log.target - log.mismatch_torque

@@ -20,7 +20,8 @@ from fl_learning.gp import (ExactConfig, ExactGP, LearnerConfig, Normalization, 
                             SparseConfig, SparseOnlineGP, fit_hyperparameters)
 from fl_learning.robot_model import RobotModel
 from fl_mpc.reference import SinusoidalReference
-from fl_learning.controller import CompensatedFL, LearningSettings
+from fl_learning.controller import CompensatedFL
+from fl_learning.settings import LearningSettings
 from fl_sim.closed_loop import PdTracking, run_closed_loop
 from fl_sim.description import iiwa7_urdf
 from fl_sim.plant import Plant, PlantConfig
@@ -36,7 +37,7 @@ def plant_samples(seconds: float):
     task = PdTracking(SinusoidalReference.paper_task())
     q0, qd0, _ = task.reference.sample(0.0)
     plant = Plant(nominal, PlantConfig(initial_q=q0, initial_qd=qd0))
-    log = run_closed_loop(plant, CompensatedFL(nominal, None), task, int(round(seconds / plant.config.period)))
+    log = run_closed_loop(plant, CompensatedFL(nominal), None, task, int(round(seconds / plant.config.period)))
     limits = nominal.limits
     scales = np.concatenate([(limits.position_upper - limits.position_lower) / 2, limits.velocity,
                              np.full(nominal.n, ACCELERATION_SCALE)])

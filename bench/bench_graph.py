@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import List
 
 from bench.common import print_table
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_sim import pingpong
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import LAYOUTS, GraphOptions, plant_alone, run_graph

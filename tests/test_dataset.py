@@ -1,6 +1,7 @@
-"""The dataset node alone, fed by this test: one sample per transition, the mean over its window;
-a transition sent twice is refused and counted, and the node goes on; a stop requested while a
-transition waits to be served still publishes its sample."""
+"""The dataset node alone, fed by this test: one sample per transition, the mean over its window,
+in batches of the samples each input completes; a transition sent twice is refused and counted,
+and the node goes on; a stop requested while a transition waits to be served still publishes
+its sample."""
 
 import signal
 import time
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from fl_msgs.msg import AppliedCommand, DatasetStatus, LearningSample, TorqueCommand
+from fl_msgs.msg import (AppliedCommand, AppliedCommandBatch, DatasetStatus, LearningSample,
+                         LearningSampleBatch, TorqueCommand)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
@@ -36,7 +38,8 @@ class Feed:
     """The dataset's inputs as this test publishes them, and what it answers."""
 
     publishers: Dict[str, object]
-    samples: List[LearningSample]
+    samples: List[LearningSample]   # the batches' samples, in order
+    batches: List[int]              # samples per batch received
     status: List[DatasetStatus]
     q: np.ndarray
     qd: np.ndarray
@@ -48,16 +51,26 @@ class Feed:
             header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, position=self.q[k].tolist(),
             velocity=self.qd[k].tolist(), effort=[0.0] * 7))
 
-    def command_and_report(self, k: int) -> None:
+    def command(self, k: int) -> None:
         self.publishers[topics.TORQUE_COMMAND].publish(TorqueCommand(
             header=Header(stamp=time_msg(k * PERIOD_NS)), name=JOINTS, effort=[0.0] * 7,
             effort_nominal=[0.0] * 7, compensation=self.compensation[k].tolist(),
             qdd_desired=self.qdd_desired[k].tolist()))
+
+    def command_and_report(self, k: int) -> None:
+        self.command(k)
         self.applied(k)
 
-    def applied(self, k: int) -> None:
-        self.publishers[topics.APPLIED_COMMAND].publish(AppliedCommand(
-            header=Header(stamp=time_msg(k * PERIOD_NS)), command_stamp=time_msg(k * PERIOD_NS)))
+    def applied(self, *ks: int) -> None:
+        """What the plant applied over the steps ``ks``, in one batch."""
+        steps = [AppliedCommand(header=Header(stamp=time_msg(k * PERIOD_NS)),
+                                command_stamp=time_msg(k * PERIOD_NS)) for k in ks]
+        self.publishers[topics.APPLIED_COMMAND].publish(AppliedCommandBatch(header=steps[-1].header,
+                                                                            steps=steps))
+
+    def receive(self, batch: LearningSampleBatch) -> None:
+        self.samples.extend(batch.samples)
+        self.batches.append(len(batch.samples))
 
 
 def start_dataset(processes, ros_node, tmp_path, steps: int, window: int):
@@ -67,16 +80,17 @@ def start_dataset(processes, ros_node, tmp_path, steps: int, window: int):
     process = processes('fl_learning', 'dataset', ['--ros-args', '--params-file', str(parameters)])
     publishers = {topic: ros_node.create_publisher(kind, topic, qos.LOOP) for topic, kind in (
         (topics.JOINT_STATES, JointState), (topics.TORQUE_COMMAND, TorqueCommand),
-        (topics.APPLIED_COMMAND, AppliedCommand))}
-    samples, status = [], []
-    ros_node.create_subscription(LearningSample, topics.SAMPLES, samples.append, qos.LOOP)
-    ros_node.create_subscription(DatasetStatus, topics.DATASET_STATUS, status.append, qos.STATUS)
-    assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values())
-                      and ros_node.count_publishers(topics.SAMPLES) > 0, 30.0), process.log()
+        (topics.APPLIED_COMMAND, AppliedCommandBatch))}
     rng = np.random.default_rng(0)
     q, qd = rng.uniform(-0.5, 0.5, (2, steps + 2, 7))
     qdd_desired, compensation = rng.uniform(-1, 1, (2, steps, 7))
-    return process, Feed(publishers, samples, status, q, qd, qdd_desired, compensation)
+    feed = Feed(publishers, [], [], [], q, qd, qdd_desired, compensation)
+    ros_node.create_subscription(LearningSampleBatch, topics.SAMPLES, feed.receive, qos.LOOP)
+    ros_node.create_subscription(DatasetStatus, topics.DATASET_STATUS, feed.status.append,
+                                 qos.STATUS)
+    assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in publishers.values())
+                      and ros_node.count_publishers(topics.SAMPLES) > 0, 30.0), process.log()
+    return process, feed
 
 
 def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(processes, ros_node,
@@ -107,6 +121,28 @@ def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(pro
         np.testing.assert_allclose(sample.q, q[window].mean(axis=0), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(sample.qdd_desired, qdd_desired[window].mean(axis=0), rtol=1e-12)
     assert 'duplicate' in process.log()
+    assert feed.batches == [1] * steps   # one sample completed by each applied step here
+
+
+def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node, tmp_path):
+    """As the plant sends them: ten steps' states and commands, then what was applied over the
+    ten in one message; the ten samples go out in one batch, in step order."""
+    steps = 10
+    process, feed = start_dataset(processes, ros_node, tmp_path, steps, window=1)
+    for k in range(steps):
+        feed.state(k)
+        feed.command(k)
+    feed.state(steps)
+
+    def all_in() -> bool:   # each state brings a status: what has arrived (a later state is new)
+        feed.state(steps + 1)
+        return bool(feed.status) and feed.status[-1].commands_received == steps
+    assert spin_until(ros_node, all_in, 10.0), process.log()
+    feed.applied(*range(steps))
+    assert spin_until(ros_node, lambda: len(feed.samples) == steps, 10.0), process.log()
+    assert feed.batches == [steps]
+    assert [stamp_of(s) for s in feed.samples] == [k * PERIOD_NS for k in range(steps)]
+    assert all(s.usable for s in feed.samples)
 
 
 def test_a_stop_requested_while_the_last_state_waits_still_publishes_its_sample(processes, ros_node,

@@ -16,8 +16,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # executable -> (node name, parameters it must declare)
 EXECUTABLES = {
     ('fl_sim', 'plant'): ('plant', {'mode', 'rate', 'seed'}),
-    ('fl_learning', 'controller'): ('controller', {'robot_description'}),
+    ('fl_learning', 'controller'): ('controller', {'robot_description', 'compensation'}),
     ('fl_learning', 'dataset'): ('dataset', {'robot_description'}),
+    ('fl_learning', 'learner'): ('learner', {'robot_description', 'gp', 'model_period',
+                                             'model_delay'}),
     ('fl_mpc', 'mpc'): ('mpc', {'rate', 'horizon'}),
     ('fl_mpc', 'reference'): ('reference', set()),
 }

@@ -1,8 +1,9 @@
 """The whole graph as real processes over real DDS (issue 6, "must show").
 
-Two lockstep runs of the same seed, one process per node and the grouped layout, recorded; the
-in-process composition of the same modules with the same settings. A short fit schedule (fit
-after 0.5 s of learning, applied 0.5 s later) puts a hyperparameter fit inside the runs, so
+Two lockstep runs of the same seed, one process per node and the default layout (the 1 kHz loop
+in one process, recorded inside its publishers; the learner and the MPC beside it), recorded;
+the in-process composition of the same modules with the same settings. A short fit schedule
+(fit after 0.5 s of learning, applied 0.5 s later) puts a hyperparameter fit inside the runs, so
 that determinism covers the fit worker too.
 """
 
@@ -20,13 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_mpc.reference import SinusoidalReference
 from fl_msgs.msg import AccelerationCommand
 from fl_sim.bag import read_info, read_topics
 from fl_sim.composition import Composition, run_in_process
-from fl_sim.graph import GraphOptions, run_graph
+from fl_sim.graph import DEFAULT_LAYOUT, GraphOptions, run_graph
 from fl_sim.processes import child_pids
+from fl_sim.recorded_run import BATCHES
 from support import python_script
 from support.malformed import JOINTS, MALFORMED
 
@@ -41,7 +43,7 @@ FITS = {'first_fit_at': 0.5, 'fit_apply_delay': 0.5, 'fit_window': 0.5, 'max_fit
 def lockstep(tmp: Path, name: str, layout: str, seconds: float = SECONDS, nodes: dict = None,
              **extra) -> GraphOptions:
     return GraphOptions(duration=seconds, layout=layout, seed=3, record=tmp / f'{name}.mcap',
-                        run_dir=tmp / name, parameters={'controller': dict(FITS), **(nodes or {})},
+                        run_dir=tmp / name, parameters={'learner': dict(FITS), **(nodes or {})},
                         progress=False, **extra)
 
 
@@ -50,7 +52,10 @@ def raw(bag: Path, topic: str) -> list:
 
 
 def messages(bag: Path, *topics: str) -> dict:
-    return {topic: [msg for _, _, msg in rows] for topic, rows in read_topics(bag, topics).items()}
+    """Each topic's messages; of a batch topic, the elements of its batches, in order."""
+    return {topic: [element for _, _, msg in rows
+                    for element in (getattr(msg, BATCHES[topic]) if topic in BATCHES else [msg])]
+            for topic, rows in read_topics(bag, topics).items()}
 
 
 def stamp(msg) -> int:
@@ -60,7 +65,8 @@ def stamp(msg) -> int:
 @pytest.fixture(scope='module')
 def runs(module_domain, tmp_path_factory):
     tmp = tmp_path_factory.mktemp('graph')
-    results = {layout: run_graph(lockstep(tmp, layout, layout)) for layout in ('separate', 'grouped')}
+    results = {layout: run_graph(lockstep(tmp, layout, layout))
+               for layout in ('separate', DEFAULT_LAYOUT)}
     for result in results.values():
         assert result.exit_code == 0, result.message
     return results
@@ -73,7 +79,7 @@ def in_process():
         composition, plant=dataclasses.replace(composition.plant, seed=3)), STEPS)
 
 
-@pytest.mark.parametrize('layout', ['separate', 'grouped'])
+@pytest.mark.parametrize('layout', ['separate', DEFAULT_LAYOUT])
 def test_every_state_is_answered_and_every_step_recorded(runs, layout):
     bag = runs[layout].bag
     info = read_info(bag)
@@ -92,10 +98,18 @@ def test_every_state_is_answered_and_every_step_recorded(runs, layout):
         [(i + 1) * 5 * PERIOD_NS for i in range(STEPS // 5 + 1)]
     assert all(p.status == AccelerationCommand.STATUS_SOLVED for p in plans[1:])
     assert info.message_counts['/clock'] == STEPS // 10 + 1
+    # the derived streams travel in batches of 10 steps (the samples in those their inputs
+    # complete: split where the inputs come from several processes), the throttled state every 5 ms
+    for topic in BATCHES:
+        assert info.message_counts[topic] == STEPS // 10 or (
+            topic == '/fl/samples' and layout == 'separate' and
+            STEPS // 10 < info.message_counts[topic] < STEPS // 2), topic
+    assert info.message_counts['/joint_states_throttle'] == STEPS // 5 + 1
 
 
 def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
-    got = messages(runs['separate'].bag, '/fl/samples', '/fl/learner_status', '/fl/torque_command')
+    got = messages(runs['separate'].bag, '/fl/samples', '/fl/learner_status', '/fl/torque_command',
+                   '/fl/mismatch_model')
     assert all(s.usable for s in got['/fl/samples']), {s.unusable_reason for s in got['/fl/samples']}
     sizes = [s.active_set_size for s in got['/fl/learner_status']]
     # It grows from empty; a fitted model on the velocity features explains these 2 s with a few
@@ -104,11 +118,17 @@ def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
     assert got['/fl/learner_status'][-1].hyperparameter_fits == 1
     compensation = np.array([c.compensation for c in got['/fl/torque_command']])
     assert np.abs(compensation[:2]).max() == 0.0 and np.abs(compensation[-1]).max() > 0.1
+    # a model version every 50 ms, each command naming the one valid at its state
+    versions = got['/fl/mismatch_model']
+    assert [v.version for v in versions] == list(range(STEPS // 50 + 1))
+    assert [c.model_version for c in got['/fl/torque_command']] == \
+        [max(0, (k - 10) // 50) for k in range(STEPS + 1)]
 
 
 def test_same_seed_gives_the_same_joint_states_bit_for_bit_in_any_layout(runs):
-    separate, grouped = (raw(runs[layout].bag, '/joint_states') for layout in ('separate', 'grouped'))
-    assert len(separate) == STEPS + 1 and separate == grouped
+    separate, default = (raw(runs[layout].bag, '/joint_states')
+                         for layout in ('separate', DEFAULT_LAYOUT))
+    assert len(separate) == STEPS + 1 and separate == default
 
 
 def test_the_graph_equals_the_in_process_composition(runs, in_process):
@@ -126,7 +146,7 @@ def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, t
     """dataset sample_window 4: one sample per step over [t_{k-3}, t_{k+1}], the first three
     unusable, and the same loop as in process to the last bit."""
     window, steps = 4, 1000
-    result = run_graph(lockstep(tmp_path, 'window', 'grouped', seconds=steps / 1000,
+    result = run_graph(lockstep(tmp_path, 'window', DEFAULT_LAYOUT, seconds=steps / 1000,
                                 nodes={'dataset': {'sample_window': window}}))
     assert result.exit_code == 0, result.message
     composition = Composition(learning=LearningSettings(**FITS, sample_window=window))
@@ -164,7 +184,7 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
         injector.wait(10)
     assert result.exit_code == 0, result.message
     got = messages(result.bag, '/joint_states', '/fl_sim/plant_status', '/fl/dataset_status',
-                   '/fl/learner_status', '/fl_sim/ground_truth')
+                   '/fl/learner_status', '/fl/controller_status', '/fl_sim/ground_truth')
     clean = messages(runs['separate'].bag, '/joint_states', '/fl_sim/ground_truth')
     states = [m for m in got['/joint_states'] if valid_state(m)]
     assert len(states) == 1001 < len(got['/joint_states'])
@@ -175,8 +195,8 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
     np.testing.assert_array_equal(applied, [m.effort for m in clean['/fl_sim/ground_truth'][:1000]])
     assert got['/fl_sim/plant_status'][-1].commands_rejected > 0
     assert got['/fl/dataset_status'][-1].inputs_rejected > 0
-    learner = got['/fl/learner_status'][-1]
-    assert learner.inputs_rejected > 0 and learner.samples_rejected > 0
+    assert got['/fl/learner_status'][-1].samples_rejected > 0
+    assert got['/fl/controller_status'][-1].inputs_rejected > 0
     logs = {label: path.read_text() for label, path in result.logs.items()}
     for topic, (_, _, nodes) in MALFORMED.items():
         for node in nodes:
@@ -207,13 +227,13 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     bag = tmp_path / 'killed.mcap'
     with graph_process(tmp_path, 'run', '--duration', '60', '--record', str(bag),
                        until='sim ') as (graph, output):
-        dataset = [pid for pid in child_pids(graph.pid)
-                   if 'fl_learning/dataset' in Path(f'/proc/{pid}/cmdline').read_text()]
-        assert len(dataset) == 1, output.read_text()
-        os.kill(dataset[0], signal.SIGKILL)
+        learner = [pid for pid in child_pids(graph.pid)
+                   if 'fl_learning/learner' in Path(f'/proc/{pid}/cmdline').read_text()]
+        assert len(learner) == 1, output.read_text()
+        os.kill(learner[0], signal.SIGKILL)
         code = graph.wait(60)
     text = output.read_text()
-    assert code != 0 and 'FAILED: dataset died' in text, text
+    assert code != 0 and 'FAILED: learner died' in text, text
     info = read_info(bag)
     assert info.finished and info.message_counts['/joint_states'] > 100
 
@@ -221,8 +241,8 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
 @pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_run_cleanly_and_says_so(tmp_path, stop):
     bag = tmp_path / 'stopped.mcap'
-    with graph_process(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--layout', 'grouped',
-                       '--record', str(bag), until='sim ') as (graph, output):
+    with graph_process(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--record', str(bag),
+                       until='sim ') as (graph, output):
         children = child_pids(graph.pid)
         graph.send_signal(stop)
         code = graph.wait(60)
@@ -240,28 +260,22 @@ def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
     result = run_graph(GraphOptions(duration=1.0, gp='none', run_dir=tmp_path, progress=False))
     assert result.exit_code == 1 and result.failed_node == 'fl_graph'
     # refused on the first of the plant's endpoints discovery shows
+    plant = r'(/joint_states|/joint_states_throttle|/fl_sim/applied_command): plant ×1'
     assert re.fullmatch(rf'another graph is on ROS_DOMAIN_ID {ros_domain} \(publishers '
-                        r'(/joint_states: plant ×1(, /fl_sim/applied_command: plant ×1)?'
-                        r'|/fl_sim/applied_command: plant ×1)\): '
-                        r'give each run a domain of its own', result.message), result.message
+                        rf'{plant}(, {plant})*\): give each run a domain of its own',
+                        result.message), result.message
     assert result.logs == {} and result.plant_status is None   # nothing started, nothing read
 
 
 def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
-    with graph_process(tmp_path, 'first', '--duration', '60', '--gp', 'off', '--layout',
-                       'grouped') as (first, output):
+    with graph_process(tmp_path, 'first', '--duration', '60', '--gp', 'off') as (first, output):
         processes('fl_sim', 'plant', ['--ros-args', '-p', 'use_sim_time:=true'])
         code = first.wait(60)
     text = output.read_text()
     assert code == 1 and 'FAILED: another graph is on ROS_DOMAIN_ID' in text, text
     # the second plant's endpoints are discovered one by one: the first one seen fails the run
-    assert re.search(r'\(publishers (/joint_states|/fl_sim/applied_command): plant ×2', text), text
-
-
-def test_realtime_needs_the_plant_in_a_process_of_its_own(tmp_path):
-    with pytest.raises(ValueError, match='plant alone'):
-        run_graph(GraphOptions(duration=1.0, mode='realtime', layout='grouped', run_dir=tmp_path))
-    assert not any(tmp_path.iterdir())   # refused before anything was started or written
+    assert re.search(r'\(publishers (/joint_states|/joint_states_throttle|/fl_sim/applied_command): '
+                     r'plant ×2', text), text
 
 
 def gentle_task() -> dict:
@@ -272,26 +286,25 @@ def gentle_task() -> dict:
 
 
 def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
-    """max_command_age 0: only the command answering the current state may be applied; every
-    other step runs on the safe hold command, is counted as held and says so in the log."""
-    result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none', layout='apart',
+    """max_command_age 0 and no wait for the answer (command_deadline 0): a command can answer
+    only an earlier state, never the current one, so every step runs on the safe hold command,
+    is counted as held, recorded as such, and the log says so."""
+    result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none',
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
                                     progress=False, parameters={'reference': gentle_task(),
-                                                                'plant': {'max_command_age': 0.0}}))
+                                                                'plant': {'max_command_age': 0.0,
+                                                                          'command_deadline': 0.0}}))
     assert result.exit_code == 0, result.message
     applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
-    # On 2 loaded cores the recorder may fall behind the 1 kHz wall clock: drops are counted.
-    dropped = read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped
-    assert len(applied) + dropped == result.plant_status.steps == 1000
-    held = [a for a in applied if a.hold]
-    for a in applied:
-        if not a.hold:
-            assert a.fresh and a.command_stamp == a.header.stamp
-    assert 0 < len(held) <= result.plant_status.steps_held <= len(held) + dropped
-    assert 'applying the safe hold command' in result.logs['plant'].read_text()
+    assert read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped == 0
+    assert len(applied) == result.plant_status.steps == 1000
+    assert all(a.hold and not a.fresh for a in applied)
+    assert result.plant_status.steps_held == 1000
+    log = next(path for label, path in result.logs.items() if 'plant' in label.split('+'))
+    assert 'applying the safe hold command' in log.read_text()
 
 
-@pytest.mark.parametrize('layout', ['separate', 'apart'])
+@pytest.mark.parametrize('layout', ['separate', 'driver'])
 def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
     # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
     # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task

@@ -9,7 +9,8 @@ import math
 from typing import Dict, List, Tuple
 
 from builtin_interfaces.msg import Duration, Time
-from fl_msgs.msg import AccelerationCommand, LearningSample, ReferencePreview, TorqueCommand
+from fl_msgs.msg import (AccelerationCommand, KernelExpansion, LearningSample, LearningSampleBatch,
+                         MismatchModel, ReferencePreview, TorqueCommand)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -57,11 +58,23 @@ def acceleration_command(kind: str) -> AccelerationCommand:
                                qdd_desired=_values(kind))
 
 
-def learning_sample(kind: str) -> LearningSample:
-    return LearningSample(header=_header(), next_stamp=Time(nanosec=501_000_000), name=_names(kind),
-                          q=_values(kind), qd=_values(kind), qdd_desired=_values(kind),
-                          qdd_gramian=_values(kind), compensation=_values(kind),
-                          target=_values(kind), usable=True)
+def learning_samples(kind: str) -> LearningSampleBatch:
+    sample = LearningSample(header=_header(), next_stamp=Time(nanosec=501_000_000),
+                            name=_names(kind), q=_values(kind), qd=_values(kind),
+                            qdd_desired=_values(kind), qdd_gramian=_values(kind),
+                            compensation=_values(kind), target=_values(kind), usable=True)
+    return LearningSampleBatch(header=_header(), samples=[sample])
+
+
+def mismatch_model(kind: str) -> MismatchModel:
+    """A one-point model of the arm (3 n inputs, no friction features) made invalid by ``kind``."""
+    n = len(JOINTS)
+    weights = _values(kind, n)
+    term = KernelExpansion(dim=3 * n, signal_variance=[1.0] * n, length_scales=[1.0] * (3 * n * n),
+                           points=[0.0] * (3 * n), weights=weights)
+    return MismatchModel(header=_header(), valid_from=STAMP, valid_for=Duration(nanosec=10_000_000),
+                         name=_names(kind), input_scales=[1.0] * (3 * n), output_scales=[1.0] * n,
+                         terms=[term])
 
 
 def reference_preview(kind: str) -> ReferencePreview:
@@ -78,10 +91,12 @@ def reference_trajectory(kind: str) -> JointTrajectory:
 
 # topic -> (message type, builder of the malformed message of a kind, nodes that subscribe)
 MALFORMED: Dict[str, Tuple[type, object, Tuple[str, ...]]] = {
-    '/joint_states': (JointState, joint_state, ('controller', 'dataset', 'mpc', 'reference')),
+    '/joint_states': (JointState, joint_state, ('controller', 'dataset')),
+    '/joint_states_throttle': (JointState, joint_state, ('mpc', 'reference')),
     '/fl/torque_command': (TorqueCommand, torque_command, ('plant', 'dataset')),
     '/fl/acceleration_command': (AccelerationCommand, acceleration_command, ('controller',)),
-    '/fl/samples': (LearningSample, learning_sample, ('controller',)),
+    '/fl/samples': (LearningSampleBatch, learning_samples, ('learner',)),
+    '/fl/mismatch_model': (MismatchModel, mismatch_model, ('controller',)),
     '/fl/reference_preview': (ReferencePreview, reference_preview, ('mpc',)),
     '/fl/reference_trajectory': (JointTrajectory, reference_trajectory, ('reference',)),
 }

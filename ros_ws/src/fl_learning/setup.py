@@ -17,12 +17,13 @@ setup(
     zip_safe=True,
     maintainer='FL learning maintainers',
     maintainer_email='maintainers@users.noreply.onlinefeedbacklinearization.example',
-    description='FL controller with online GP compensation, Gramian dataset node, ROS-free core math.',
+    description='FL controller, online GP learner and Gramian dataset nodes, ROS-free core math.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'controller = fl_learning.controller_node:main',
             'dataset = fl_learning.dataset_node:main',
+            'learner = fl_learning.learner_node:main',
         ],
     },
 )

@@ -1,34 +1,38 @@
 """dataset: learning samples (eq. 12) from consecutive states, without any torque measurement.
 
 Pairs x_k, x_{k+1} (``/joint_states``) with the TorqueCommand the drive applied over the step
-(``/fl_sim/applied_command`` names it by stamp; ``/fl/torque_command`` carries its q̈_d and f),
-reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian), forms
-Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at step k:
-the mean over the last ``sample_window`` N transitions (fl_learning.sample_window; N = 1: the
-paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1}].
+(``/fl_sim/applied_command`` names it by stamp, in batches of steps; ``/fl/torque_command``
+carries its q̈_d and f), reconstructs q̈_g,k with the controllability Gramian
+(fl_learning.gramian), forms Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples``
+the sample ending at step k: the mean over the last ``sample_window`` N transitions
+(fl_learning.sample_window; N = 1: the paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window
+[t_{k−N+1}, t_{k+1}]. The samples an input completes go out together, in one LearningSampleBatch
+(a batch of applied steps completes a batch of samples): the learner beside the loop wakes per
+batch, not per step.
 
 One sample is published per transition, usable or not (a saturated step, a hold command), so that
-the controller in lockstep can wait for sample k without guessing. Drops are counted by reason
+the learner in lockstep can wait for sample k without guessing. Drops are counted by reason
 and reported on ``/fl/dataset_status``.
 """
 
 import sys
 import time
 
-from fl_msgs.msg import AppliedCommand, DatasetStatus, LearningSample, TorqueCommand
+from fl_msgs.msg import AppliedCommandBatch, DatasetStatus, LearningSampleBatch, TorqueCommand
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from fl_learning import qos, topics
-from fl_learning.controller import LearningSettings
 from fl_learning.conversions import time_msg
 from fl_learning.node_runtime import run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
-from fl_learning.robot_model import RobotModel
 from fl_learning.robot_description import nominal_model
+from fl_learning.robot_model import RobotModel
 from fl_learning.sample_window import Sample, SampleWindow, transition_values
+from fl_learning.settings import LearningSettings
+from fl_learning.taps import create_publisher
 from fl_learning.transitions import Command, Transition, TransitionPairer
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
@@ -56,13 +60,13 @@ class DatasetNode(Node):
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.status = DatasetStatus()
 
-        self.sample_pub = self.create_publisher(LearningSample, topics.SAMPLES, qos.LOOP)
-        self.status_pub = self.create_publisher(DatasetStatus, topics.DATASET_STATUS, qos.STATUS)
+        self.sample_pub = create_publisher(self, LearningSampleBatch, topics.SAMPLES, qos.LOOP)
+        self.status_pub = create_publisher(self, DatasetStatus, topics.DATASET_STATUS, qos.STATUS)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos.LOOP, raw=True)
         self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND, self._on_command, qos.LOOP,
                                  raw=True)
-        self.create_subscription(AppliedCommand, topics.APPLIED_COMMAND, self._on_applied, qos.LOOP,
-                                 raw=True)
+        self.create_subscription(AppliedCommandBatch, topics.APPLIED_COMMAND, self._on_applied,
+                                 qos.LOOP, raw=True)
         self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms, '
                                f'{window} transition(s) per sample')
 
@@ -71,6 +75,7 @@ class DatasetNode(Node):
             state = self.wire.read_state(data)
         except InvalidInput as error:
             return self._reject(topics.JOINT_STATES, error)
+        self.status.states_received += 1
         self._publish(self.pairer.add_state(state))
         if state.stamp % self.status_period_ns == 0:
             self._publish_status(state.stamp)
@@ -80,21 +85,26 @@ class DatasetNode(Node):
             reading = self.wire.read_torque(data)
         except InvalidInput as error:
             return self._reject(topics.TORQUE_COMMAND, error)
+        self.status.commands_received += 1
         self._publish(self.pairer.add_command(Command(reading.stamp, reading.qdd_desired,
                                                       reading.compensation)))
 
     def _on_applied(self, data: bytes) -> None:
         try:
-            applied = self.wire.read_applied(data)
+            steps = self.wire.read_applied(data)
         except InvalidInput as error:
             return self._reject(topics.APPLIED_COMMAND, error)
-        self._publish(self.pairer.add_applied(applied))
+        self.status.applied_received += len(steps)
+        self._publish([transition for applied in steps
+                       for transition in self.pairer.add_applied(applied)])
 
     def _reject(self, topic: str, error: InvalidInput) -> None:
         self.rejections.reject(topic, error.kind, str(error))
         self.status.inputs_rejected += 1
 
     def _publish(self, transitions: list) -> None:
+        """The samples ``transitions`` complete, in one batch."""
+        batch = []
         for transition in transitions:
             self.status.transitions += 1
             values = self._values(transition)
@@ -104,8 +114,9 @@ class DatasetNode(Node):
             except ValueError as error:   # the same states and command sent twice
                 self._reject(topics.JOINT_STATES, InvalidInput('duplicate', str(error)))
                 continue
-            for sample in samples:
-                self.sample_pub.publish(self._sample(sample))
+            batch += [self._sample(sample) for sample in samples]
+        if batch:
+            self.sample_pub.publish(self.wire.encode_samples(batch[-1]['next_stamp'], batch))
 
     def _values(self, transition: Transition):
         """The transition's sample values, None if it is unusable."""
@@ -118,20 +129,18 @@ class DatasetNode(Node):
         self.status.estimate_time_us = (time.perf_counter() - began) * 1e6
         return values
 
-    def _sample(self, sample: Sample):
-        """The LearningSample of the window ending at ``sample.index`` (serialized when usable)."""
-        stamp = (sample.index - sample.steps + 1) * self.period_ns
-        next_stamp = (sample.index + 1) * self.period_ns
+    def _sample(self, sample: Sample) -> dict:
+        """The fields of the sample of the window ending at ``sample.index`` (Wire.encode_samples)."""
+        fields = {'header.stamp': (sample.index - sample.steps + 1) * self.period_ns,
+                  'next_stamp': (sample.index + 1) * self.period_ns}
         self.status.samples_published += 1
         if not sample.usable:
             self.status.samples_unusable += 1
-            return LearningSample(header=Header(stamp=time_msg(stamp)), next_stamp=time_msg(next_stamp),
-                                  name=self.names, usable=False, unusable_reason=sample.reason)
+            return {**fields, 'unusable_reason': sample.reason}
         values = sample.values
-        return self.wire.encode_sample(header__stamp=stamp, next_stamp=next_stamp, q=values.q,
-                                       qd=values.qd, qdd_desired=values.qdd_desired,
-                                       qdd_gramian=values.qdd_gramian,
-                                       compensation=values.compensation, target=values.target)
+        return {**fields, 'q': values.q, 'qd': values.qd, 'qdd_desired': values.qdd_desired,
+                'qdd_gramian': values.qdd_gramian, 'compensation': values.compensation,
+                'target': values.target}
 
     def _publish_status(self, stamp: int) -> None:
         self.status.header = Header(stamp=time_msg(stamp))

@@ -6,6 +6,10 @@ controller's capacity), and the pool's result pipe is also held open by the pare
 stopped while it writes a result therefore leaves that thread waiting for the rest of the
 message for ever, and the controller never exits. The graph tests caught this.
 
+The worker runs at the lowest priority (nice 19): a fit is background work, and on a machine
+whose cores run the 1 kHz loop it must take only the time the loop leaves. ``cpus`` lets it run
+on other cores than its parent (whose process may be pinned to one).
+
 Here a daemon thread carries each call to the worker and its result back over a socket pair that
 only the worker holds the other end of. A dead worker is an end of file for the thread, never a
 wait, and nothing waits for the thread at exit. Stopping sends SIGTERM, then SIGKILL to a worker
@@ -13,16 +17,20 @@ still alive ``timeout`` s later. A call whose worker died fails with :class:`Wor
 next call starts a new worker.
 """
 
+import contextlib
 import ctypes
 import multiprocessing
+import os
 import queue
 import signal
 import sys
 import threading
 from concurrent.futures import Executor, Future
 from multiprocessing.connection import Connection
+from typing import Collection, Optional
 
 _PR_SET_PDEATHSIG = 1
+NICE = 19   # the worker's niceness: the lowest priority
 
 
 class WorkerDied(RuntimeError):
@@ -36,7 +44,7 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def _serve(connection: Connection) -> None:
+def _serve(connection: Connection, cpus: Optional[Collection[int]]) -> None:
     """Worker loop: run each call received, send back ``(True, result)`` or ``(False, error)``.
 
     SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group): the parent decides
@@ -44,6 +52,10 @@ def _serve(connection: Connection) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
+    os.nice(NICE)
+    if cpus:
+        with contextlib.suppress(OSError):   # not all of them allowed here: the parent's then
+            os.sched_setaffinity(0, cpus)
     while True:
         try:
             function, args, kwargs = connection.recv()
@@ -60,9 +72,16 @@ def _serve(connection: Connection) -> None:
 
 
 class FitWorker(Executor):
-    """An executor of one spawned worker process, one call at a time in submission order."""
+    """An executor of one spawned worker process, one call at a time in submission order.
 
-    def __init__(self) -> None:
+    :param cpus: the CPUs the worker may run on (None: its parent's).
+    :raises ValueError: if ``cpus`` names no CPU of this machine.
+    """
+
+    def __init__(self, cpus: Optional[Collection[int]] = None) -> None:
+        if cpus is not None and not set(cpus) & set(range(os.cpu_count() or 1)):
+            raise ValueError(f'no CPU of this machine among {sorted(cpus)}')
+        self._cpus = None if cpus is None else sorted(cpus)
         self._context = multiprocessing.get_context('spawn')
         self._lock = threading.Lock()
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
@@ -73,8 +92,8 @@ class FitWorker(Executor):
 
     def _start(self) -> None:
         self._connection, child = self._context.Pipe()
-        self._process = self._context.Process(target=_serve, args=(child,), name='fit-worker',
-                                              daemon=True)
+        self._process = self._context.Process(target=_serve, args=(child, self._cpus),
+                                              name='fit-worker', daemon=True)
         self._process.start()
         child.close()
         self.spawned += 1

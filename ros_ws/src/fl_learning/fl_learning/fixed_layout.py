@@ -20,7 +20,7 @@ dotted paths such as ``header.stamp``.
 """
 
 import struct
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
@@ -31,6 +31,8 @@ _SCALARS = {'double': struct.Struct('<d'), 'uint64': struct.Struct('<Q'),
             'uint32': struct.Struct('<I'), 'int32': struct.Struct('<i'),
             'uint8': struct.Struct('<B'), 'boolean': struct.Struct('<?')}
 _TIME = struct.Struct('<iI')
+#: Most elements of a batch read on the fast path (a larger one is deserialized by rclpy).
+MAX_BATCH = 1000
 _NS = 1_000_000_000
 
 
@@ -68,9 +70,13 @@ class FixedLayout:
     def encode(self, **values) -> bytes:
         """Serialized message: the template with ``values`` written in (``header__stamp=`` for
         ``header.stamp``); arrays must have the template's length, times are integer ns."""
+        return self.encode_paths({key.replace('__', '.'): value for key, value in values.items()})
+
+    def encode_paths(self, values: Mapping[str, object]) -> bytes:
+        """:meth:`encode` with the fields named by their dotted paths (``steps[2].effort``)."""
         data = bytearray(self.template)
         for key, value in values.items():
-            kind, offset, count = self.fields[key.replace('__', '.')]
+            kind, offset, count = self.fields[key]
             if kind == 'double[]':
                 array = np.asarray(value, dtype='<f8')
                 if array.shape != (count,):
@@ -144,3 +150,71 @@ def _field(by_path: Dict[str, Span], path: str):
     if span is not None and span.kind in _SCALARS:
         return span.kind, span.offset, 1, {path}
     raise ValueError(f'{path}: not a patchable field (a non-empty double[], a scalar or a Time)')
+
+
+class FixedBatchLayout:
+    """:class:`FixedLayout` for a message holding a header and a sequence of one fixed-shape
+    element (the loop's ``*Batch`` messages), for any number of elements.
+
+    A layout per element count is made on first use (its template holds that many copies of
+    ``element``). :meth:`read` reads the count from the bytes first; a message whose count,
+    header or elements do not fit takes rclpy's deserialisation, as with :class:`FixedLayout`.
+
+    :param message_type: the batch type, with fields ``header`` and ``sequence``.
+    :param element: a template element (the run's names and array lengths).
+    :param fields: dotted paths, within an element, of its numeric fields that change.
+    """
+
+    def __init__(self, message_type: type, sequence: str, element, fields: Sequence[str]) -> None:
+        self.message_type = message_type
+        self.sequence = sequence
+        self.element = element
+        self.element_fields = list(fields)
+        self._layouts: Dict[int, FixedLayout] = {}
+        spans, _ = layout(self._template(1))
+        self._count_offset = next(s.offset for s in spans if s.path == f'{sequence}#length')
+        self._sizes = [len(self._layout(count).template) for count in (1, 2)]
+
+    def _template(self, count: int):
+        return self.message_type(**{self.sequence: [self.element] * count})
+
+    def _layout(self, count: int) -> FixedLayout:
+        if count not in self._layouts:
+            self._layouts[count] = FixedLayout(self._template(count), ['header.stamp'] + [
+                f'{self.sequence}[{i}].{path}' for i in range(count) for path in self.element_fields])
+        return self._layouts[count]
+
+    def encode(self, stamp: int, elements: Sequence[Mapping[str, object]]) -> bytes:
+        """The batch of ``elements`` (each: element path -> value), stamped ``stamp`` [ns]."""
+        values: Dict[str, object] = {'header.stamp': stamp}
+        for index, element in enumerate(elements):
+            values.update({f'{self.sequence}[{index}].{path}': value
+                           for path, value in element.items()})
+        return self._layout(len(elements)).encode_paths(values)
+
+    def decode(self, data: bytes) -> Optional[Tuple[int, List[Dict[str, object]]]]:
+        """(header stamp [ns], per element: its patched fields) if ``data`` has the layout of a
+        batch of this element, else None."""
+        if len(data) < self._count_offset + 4 or data[:ENCAPSULATION_SIZE] != \
+                self._layout(1).template[:ENCAPSULATION_SIZE]:
+            return None
+        count = struct.unpack_from('<I', data, self._count_offset)[0]
+        one, two = self._sizes   # the size of a count, up to each element's alignment padding
+        if count > MAX_BATCH or abs(len(data) - one - (count - 1) * (two - one)) > 8 * (count + 1):
+            return None
+        values = self._layout(count).decode(data)
+        if values is None:
+            return None
+        elements = []
+        for index in range(count):
+            prefix = f'{self.sequence}[{index}].'
+            elements.append({path: values[prefix + path] for path in self.element_fields})
+        return values['header.stamp'], elements
+
+    def read(self, data: bytes):
+        """``((stamp, elements), None)`` on the fast path, ``(None, message)`` deserialized by
+        rclpy else."""
+        values = self.decode(data)
+        if values is not None:
+            return values, None
+        return None, deserialize_message(data, self.message_type)

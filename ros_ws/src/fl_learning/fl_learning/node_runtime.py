@@ -4,8 +4,15 @@ Every node is reactive: its callbacks do the work as soon as what they need has 
 set of nodes can share one executor (fl_sim's ``container`` runs several in one process, where
 rmw_fastrtps delivers between them in-process, without the cost of crossing processes). A node
 may define ``check()``, called about every ``CHECK_PERIOD`` seconds between callbacks, to detect
-a peer that stopped answering (it raises :class:`PeerTimeout`), and ``exclusive_loop()``, a loop
-of its own that needs the process to itself (the realtime plant's wall-clock schedule).
+a peer that stopped answering (it raises :class:`PeerTimeout`), and ``own_schedule()``, which
+returns None or a callable ``(loop, between) -> exit status`` that drives the process's event
+loop itself (the realtime plant's wall-clock schedule): the other nodes of the process are
+served inside it, and it calls ``between()`` when it has time for the periodic checks. At most
+one node of a process may have one.
+
+Objects made before the loop starts (the nodes, their models, the imported modules) are moved
+out of the garbage collector's reach (``gc.freeze``): its full collections, which walk every
+tracked object, then cost what the loop itself allocates, not tens of milliseconds.
 
 Every ``TWIN_CHECK_PERIOD`` the runtime also looks at the publishers of each topic a node takes:
 two of one node name are two instances of one node (two graphs on one ROS domain, a node
@@ -18,6 +25,7 @@ shuts the context down, in that order. A lockstep run's last state is answered a
 sample published even when the stop comes right after the plant's last step.
 """
 
+import gc
 import time
 from typing import Callable, Dict, List, Optional, Sequence
 
@@ -89,7 +97,7 @@ class TwinPublishers:
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]] = None) -> int:
     """Create the nodes, spin them until SIGINT/SIGTERM, shut down cleanly; the exit status.
 
-    0 on a requested shutdown, 1 when a node reported a peer timeout or its exclusive loop
+    0 on a requested shutdown, 1 when a node reported a peer timeout or its own schedule
     failed, 2 when a node refused its configuration (the reason is logged).
     """
     stop_request.install()
@@ -99,14 +107,12 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]]
     try:
         for make in factories:
             nodes.append(make())
-        exclusive = [loop for loop in (getattr(n, 'exclusive_loop', lambda: None)() for n in nodes)
-                     if loop is not None]
-        if exclusive:
-            if len(nodes) > 1:
-                raise ConfigurationError('a node with its own loop (realtime plant) needs a process '
-                                         'of its own')
-            return exclusive[0]()
-        _spin(nodes)
+        schedules = [schedule for schedule in (getattr(n, 'own_schedule', lambda: None)()
+                                               for n in nodes) if schedule is not None]
+        if len(schedules) > 1:
+            raise ConfigurationError('two nodes with schedules of their own (realtime plants) '
+                                     'cannot share a process')
+        return _Runtime(nodes).run(schedules[0] if schedules else None)
     except ExternalShutdownException:
         pass
     except ConfigurationError as error:
@@ -122,23 +128,41 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[List[str]]
     return 0
 
 
-def _spin(nodes: Sequence[Node]) -> None:
-    loop = EventLoop(nodes)
-    checks = [n.check for n in nodes if hasattr(n, 'check')]
-    twins = [TwinPublishers(n) for n in nodes]
-    next_twin_check = time.monotonic()
-    try:
-        while loop.ok():
-            loop.spin_for(CHECK_PERIOD)
-            for check in checks:
+class _Runtime:
+    """The process's event loop over its nodes, and the periodic checks between callbacks."""
+
+    def __init__(self, nodes: Sequence[Node]) -> None:
+        self.loop = EventLoop(nodes)
+        self.checks = [n.check for n in nodes if hasattr(n, 'check')]
+        self.twins = [TwinPublishers(n) for n in nodes]
+        self.next_check = self.next_twin_check = time.monotonic()
+
+    def between(self) -> None:
+        """The nodes' checks every ``CHECK_PERIOD``, the twin-publisher check every
+        ``TWIN_CHECK_PERIOD`` (cheap when neither is due)."""
+        now = time.monotonic()
+        if now >= self.next_check:
+            self.next_check = now + CHECK_PERIOD
+            for check in self.checks:
                 check()
-            if time.monotonic() >= next_twin_check:
-                next_twin_check += TWIN_CHECK_PERIOD
-                for twin in twins:
-                    twin.check()
-        loop.drain(DRAIN_TIMEOUT)
-    finally:
-        loop.destroy()
+        if now >= self.next_twin_check:
+            self.next_twin_check = now + TWIN_CHECK_PERIOD
+            for twin in self.twins:
+                twin.check()
+
+    def run(self, schedule: Optional[Callable[[EventLoop, Callable[[], None]], int]]) -> int:
+        gc.freeze()
+        try:
+            status = 0
+            if schedule is not None:
+                status = schedule(self.loop, self.between)
+            while self.loop.ok():
+                self.loop.spin_for(CHECK_PERIOD)
+                self.between()
+            self.loop.drain(DRAIN_TIMEOUT)
+            return status
+        finally:
+            self.loop.destroy()
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None) -> int:

@@ -9,7 +9,8 @@ the pairing is by stamps, never by arrival order:
     transition k  =  state(t_k) + state(t_k + T) + applied(t_k) + command(applied.command_stamp)
 
 A transition is emitted as soon as its four parts are present. Parts that can no longer complete a
-transition (older than ``horizon_ns`` behind the newest state) are dropped and counted by reason.
+transition (older than ``horizon_ns`` behind the newest state) are dropped and counted by reason,
+every ``PRUNE_EVERY`` steps (a pass over all parts per state cost more than pairing it).
 All stamps are integer nanoseconds.
 """
 
@@ -18,6 +19,8 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional
 
 import numpy as np
+
+PRUNE_EVERY = 50   # [steps] between passes dropping parts beyond the horizon
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,7 @@ class TransitionPairer:
         self._commands: Dict[int, Command] = {}
         self._applied: Dict[int, Applied] = {}
         self._newest = -1
+        self._next_prune = 0
         self.dropped: Counter = Counter()
         self.emitted = 0
 
@@ -112,6 +116,9 @@ class TransitionPairer:
         return [transition]
 
     def _prune(self) -> None:
+        if self._newest < self._next_prune:
+            return
+        self._next_prune = self._newest + PRUNE_EVERY * self.period_ns
         oldest = self._newest - self.horizon_ns
         for name, table in (('state', self._states), ('command', self._commands),
                             ('applied report', self._applied)):

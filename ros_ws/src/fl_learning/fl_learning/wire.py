@@ -10,15 +10,19 @@ so a bad publisher is refused with the same reasons either way.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
-from fl_msgs.msg import (AccelerationCommand, AppliedCommand, GroundTruth, LearningSample,
-                         ReferencePreview, TorqueCommand)
+from fl_msgs.msg import (AccelerationCommand, AppliedCommand, AppliedCommandBatch, GroundTruth,
+                         GroundTruthBatch, KernelExpansion, LearningSample, LearningSampleBatch,
+                         MismatchModel, ReferencePreview, TorqueCommand)
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
-from fl_learning.conversions import stamp_ns
-from fl_learning.fixed_layout import FixedLayout
+from fl_learning import gp
+from fl_learning.conversions import duration_msg, stamp_ns, time_msg, to_field
+from fl_learning.fixed_layout import FixedBatchLayout, FixedLayout
 from fl_learning.transitions import Applied, State
 from fl_learning.validation import InvalidInput, finite_vector, same_names
 
@@ -41,6 +45,22 @@ class SampleReading:
 
 
 @dataclass(frozen=True)
+class ModelReading:
+    """A MismatchModel: version ``version`` of f, for [valid_from, valid_from + valid_for) [ns]."""
+
+    stamp: int
+    version: int
+    valid_from: int
+    valid_for: int
+    samples_absorbed: int
+    model: gp.PosteriorMean
+
+
+#: Most kernel points a MismatchModel may hold over its terms (a bad one cannot exhaust memory).
+MAX_MODEL_POINTS = 100_000
+
+
+@dataclass(frozen=True)
 class PlanReading:
     stamp: int
     valid_from: int
@@ -54,6 +74,19 @@ class PreviewReading:
     period: int
     q: np.ndarray         # (points, n)
     qd: np.ndarray
+
+
+SAMPLE_FIELDS = ('header.stamp', 'next_stamp', 'q', 'qd', 'qdd_desired', 'qdd_gramian',
+                 'compensation', 'target')
+"""The fields of a usable LearningSample a batch carries (times in ns, arrays of n)."""
+
+
+def _read(codec: FixedBatchLayout, data: bytes, name: str):
+    """``codec.read``, with bytes rclpy cannot deserialize either refused as ``encoding``."""
+    try:
+        return codec.read(data)
+    except Exception as error:   # rclpy raises several types for bytes of another type
+        raise InvalidInput('encoding', f'not a {name}: {error}') from error
 
 
 class Wire:
@@ -75,15 +108,17 @@ class Wire:
             TorqueCommand(name=self.names, effort=zeros, effort_nominal=zeros,
                           compensation=zeros, qdd_desired=zeros),
             ['header.stamp', 'effort', 'effort_nominal', 'compensation', 'qdd_desired',
-             'acceleration_stamp', 'samples_absorbed', 'compute_time_us'])
-        self.sample = FixedLayout(
+             'acceleration_stamp', 'model_version', 'compute_time_us'])
+        self.samples = FixedBatchLayout(
+            LearningSampleBatch, 'samples',
             LearningSample(name=self.names, q=zeros, qd=zeros, qdd_desired=zeros,
                            qdd_gramian=zeros, compensation=zeros, target=zeros, usable=True),
-            ['header.stamp', 'next_stamp', 'q', 'qd', 'qdd_desired', 'qdd_gramian',
-             'compensation', 'target'])
-        self.applied = FixedLayout(AppliedCommand(), ['header.stamp', 'command_stamp', 'hold', 'fresh',
-                                                      'saturated'])
-        self.ground_truth = FixedLayout(
+            SAMPLE_FIELDS)
+        self.applied = FixedBatchLayout(AppliedCommandBatch, 'steps', AppliedCommand(),
+                                        ['header.stamp', 'command_stamp', 'hold', 'fresh',
+                                         'saturated'])
+        self.ground_truth = FixedBatchLayout(
+            GroundTruthBatch, 'steps',
             GroundTruth(name=self.names, qdd_mean=zeros, qdd_start=zeros, mismatch_torque=zeros,
                         position=zeros, velocity=zeros, effort=zeros, friction_torque=zeros),
             ['header.stamp', 'qdd_mean', 'qdd_start', 'mismatch_torque', 'position', 'velocity',
@@ -107,17 +142,38 @@ class Wire:
     def encode_torque(self, **fields) -> bytes:
         return self.torque_command.encode(**fields)
 
-    def encode_sample(self, **fields) -> bytes:
-        return self.sample.encode(**fields)
+    def encode_samples(self, stamp: int, samples: Sequence[Mapping[str, object]]) -> bytes:
+        """A LearningSampleBatch of ``samples``: per sample, the :data:`SAMPLE_FIELDS` by path
+        (times in ns), or for an unusable one ``header.stamp``, ``next_stamp`` and
+        ``unusable_reason`` (such a batch is built by rclpy: the reason is a string)."""
+        if all('unusable_reason' not in sample for sample in samples):
+            return self.samples.encode(stamp, samples)
+        return serialize_message(LearningSampleBatch(
+            header=Header(stamp=time_msg(stamp)),
+            samples=[self._sample_message(sample) for sample in samples]))
 
-    def encode_applied(self, stamp: int, command_stamp: Optional[int], fresh: bool,
-                       saturated: bool) -> bytes:
-        """``command_stamp`` None: the hold command was applied."""
-        return self.applied.encode(header__stamp=stamp, command_stamp=command_stamp or 0,
-                                   hold=command_stamp is None, fresh=fresh, saturated=saturated)
+    def _sample_message(self, sample: Mapping[str, object]) -> LearningSample:
+        message = LearningSample(header=Header(stamp=time_msg(sample['header.stamp'])),
+                                 next_stamp=time_msg(sample['next_stamp']), name=self.names)
+        if 'unusable_reason' in sample:
+            message.usable, message.unusable_reason = False, sample['unusable_reason']
+            return message
+        message.usable = True
+        for field in SAMPLE_FIELDS[2:]:
+            setattr(message, field, to_field(sample[field]))
+        return message
 
-    def encode_ground_truth(self, **fields) -> bytes:
-        return self.ground_truth.encode(**fields)
+    def encode_applied(self, stamp: int, steps: Sequence[Applied], fresh: Sequence[bool]) -> bytes:
+        """An AppliedCommandBatch of ``steps`` (``command_stamp`` None: the hold command) and
+        whether each command answered the state of its step."""
+        return self.applied.encode(stamp, [
+            {'header.stamp': step.stamp, 'command_stamp': step.command_stamp or 0,
+             'hold': step.command_stamp is None, 'fresh': is_fresh, 'saturated': step.saturated}
+            for step, is_fresh in zip(steps, fresh)])
+
+    def encode_ground_truth(self, stamp: int, steps: Sequence[Mapping[str, object]]) -> bytes:
+        """A GroundTruthBatch of ``steps`` (each: GroundTruth's numeric fields by path)."""
+        return self.ground_truth.encode(stamp, steps)
 
     def encode_plan(self, **fields) -> bytes:
         return self.plan.encode(**fields)
@@ -149,35 +205,116 @@ class Wire:
                              finite_vector('TorqueCommand.qdd_desired', values['qdd_desired'], self.n),
                              finite_vector('TorqueCommand.compensation', values['compensation'], self.n))
 
-    def read_sample(self, data: bytes) -> SampleReading:
-        values, msg = self.sample.read(data)
-        if msg is not None:
-            values = {'header.stamp': stamp_ns(msg.header.stamp), 'next_stamp': stamp_ns(msg.next_stamp),
-                      'usable': msg.usable}
-            if msg.usable:
-                same_names('LearningSample.name', msg.name, self.names)
-                values.update(q=msg.q, qd=msg.qd, qdd_gramian=msg.qdd_gramian, target=msg.target)
+    def read_samples(self, data: bytes) -> Tuple[List[SampleReading], List[InvalidInput]]:
+        """The samples of a LearningSampleBatch, each validated on its own: (the valid ones in
+        the batch's order, why each other one was refused).
+
+        :raises InvalidInput: if the bytes are not a LearningSampleBatch.
+        """
+        fast, msg = _read(self.samples, data, 'LearningSampleBatch')
+        if fast is not None:
+            elements = fast[1]
+        else:
+            elements = [{'header.stamp': stamp_ns(m.header.stamp), 'next_stamp': stamp_ns(m.next_stamp),
+                         'usable': m.usable, 'name': m.name, 'q': m.q, 'qd': m.qd,
+                         'qdd_gramian': m.qdd_gramian, 'target': m.target} for m in msg.samples]
+        readings, rejected = [], []
+        for element in elements:
+            try:
+                readings.append(self._sample(element))
+            except InvalidInput as error:
+                rejected.append(error)
+        return readings, rejected
+
+    def _sample(self, values: Dict[str, object]) -> SampleReading:
         stamp, next_stamp = values['header.stamp'], values['next_stamp']
         if next_stamp <= stamp:
             raise InvalidInput('duration', f'next_stamp must be after the stamp, got {next_stamp} <= '
                                f'{stamp} ns')
         if not values.get('usable', True):   # the fast path decodes usable samples only
             return SampleReading(stamp, next_stamp, False, None, None)
+        if 'name' in values:
+            same_names('LearningSample.name', values['name'], self.names)
         x = np.concatenate([finite_vector('LearningSample.q', values['q'], self.n),
                             finite_vector('LearningSample.qd', values['qd'], self.n),
                             finite_vector('LearningSample.qdd_gramian', values['qdd_gramian'], self.n)])
         return SampleReading(stamp, next_stamp, True, x,
                              finite_vector('LearningSample.target', values['target'], self.n))
 
-    def read_applied(self, data: bytes) -> Applied:
-        values, msg = self.applied.read(data)
-        if msg is not None:
-            values = {'header.stamp': stamp_ns(msg.header.stamp),
-                      'command_stamp': stamp_ns(msg.command_stamp), 'hold': msg.hold,
-                      'saturated': msg.saturated}
-        return Applied(values['header.stamp'],
-                       None if values['hold'] else values['command_stamp'],
-                       bool(values['saturated']))
+    def read_applied(self, data: bytes) -> List[Applied]:
+        """The steps of an AppliedCommandBatch, in its order.
+
+        :raises InvalidInput: if the bytes are not an AppliedCommandBatch.
+        """
+        fast, msg = _read(self.applied, data, 'AppliedCommandBatch')
+        if fast is not None:
+            elements = fast[1]
+        else:
+            elements = [{'header.stamp': stamp_ns(m.header.stamp),
+                         'command_stamp': stamp_ns(m.command_stamp), 'hold': m.hold,
+                         'saturated': m.saturated} for m in msg.steps]
+        return [Applied(e['header.stamp'], None if e['hold'] else e['command_stamp'],
+                        bool(e['saturated'])) for e in elements]
+
+    def encode_model(self, stamp: int, version: int, valid_from: int, valid_for: int,
+                     samples_absorbed: int, model: gp.PosteriorMean) -> bytes:
+        """A MismatchModel of ``model`` (times in ns)."""
+        features = model.features
+        return serialize_message(MismatchModel(
+            header=Header(stamp=time_msg(stamp)), version=version, valid_from=time_msg(valid_from),
+            valid_for=duration_msg(valid_for), name=self.names, samples_absorbed=samples_absorbed,
+            input_scales=to_field(features.normalization.input_scales),
+            output_scales=to_field(features.normalization.output_scales),
+            velocity_feature_width=features.velocity_feature_width,
+            terms=[KernelExpansion(dim=term.dim, signal_variance=to_field(term.signal_variance),
+                                   length_scales=to_field(term.length_scales.ravel()),
+                                   points=to_field(term.points.ravel()),
+                                   weights=to_field(term.weights.ravel()))
+                   for term in model.terms]))
+
+    def read_model(self, data: bytes) -> ModelReading:
+        """A validated MismatchModel for this robot's joints.
+
+        :raises InvalidInput: on other joints, inconsistent shapes, values that are not finite
+            (or not > 0 where they must be), more than :data:`MAX_MODEL_POINTS` points, or bytes
+            that are not a MismatchModel.
+        """
+        try:
+            msg = deserialize_message(data, MismatchModel)
+        except Exception as error:   # rclpy raises several types for bytes of another type
+            raise InvalidInput('encoding', f'not a MismatchModel: {error}') from error
+        same_names('MismatchModel.name', msg.name, self.names)
+        valid_for = stamp_ns(msg.valid_for)
+        if valid_for <= 0:
+            raise InvalidInput('duration', f'valid_for must be > 0, got {valid_for} ns')
+        points = sum(len(term.points) // max(term.dim, 1) for term in msg.terms)
+        if points > MAX_MODEL_POINTS:
+            raise InvalidInput('size', f'MismatchModel has {points} points, at most '
+                               f'{MAX_MODEL_POINTS} are accepted')
+        n = self.n
+        try:
+            features = gp.InputFeatures(gp.Normalization(_array(msg.input_scales),
+                                                         _array(msg.output_scales)),
+                                        msg.velocity_feature_width)
+            if features.n_joints != n:
+                raise ValueError(f'{features.n_joints} output scales for {n} joints')
+            terms = []
+            for term in msg.terms:
+                dim = term.dim
+                if dim < 1 or len(term.points) % dim:
+                    raise ValueError(f'{len(term.points)} point coordinates in dimension {dim}')
+                count = len(term.points) // dim
+                terms.append(gp.KernelExpansion(
+                    _array(term.length_scales).reshape(-1, dim) if len(term.length_scales) % dim == 0
+                    else _array(term.length_scales), _array(term.signal_variance),
+                    _array(term.points).reshape(count, dim),
+                    _array(term.weights).reshape(n, count) if len(term.weights) == n * count
+                    else _array(term.weights)))
+            model = gp.PosteriorMean(features, tuple(terms))
+        except ValueError as error:
+            raise InvalidInput('model', f'MismatchModel: {error}') from error
+        return ModelReading(stamp_ns(msg.header.stamp), msg.version, stamp_ns(msg.valid_from),
+                            valid_for, msg.samples_absorbed, model)
 
     def read_plan(self, data: bytes) -> PlanReading:
         values, msg = self.plan.read(data)
@@ -209,3 +346,8 @@ class Wire:
             values['header.stamp'], values['period'],
             finite_vector('ReferencePreview.positions', values['positions'], size).reshape(shape),
             finite_vector('ReferencePreview.velocities', values['velocities'], size).reshape(shape))
+
+
+def _array(values) -> np.ndarray:
+    """A float64[] field as a float array, without a copy (read-only)."""
+    return np.frombuffer(values, dtype=float) if len(values) else np.zeros(0)

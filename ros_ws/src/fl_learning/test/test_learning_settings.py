@@ -1,7 +1,7 @@
 """The controller's learning settings (fl_learning.controller.LearningSettings) reach the learner's
 configuration, in sample counts at the learning stride."""
 
-from fl_learning.controller import SPARSE_CAPACITY, LearningSettings
+from fl_learning.settings import SPARSE_CAPACITY, LearningSettings
 
 
 def test_the_sparse_gp_settings_reach_the_learner():

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from fl_learning.transitions import Applied, Command, State, TransitionPairer
+from fl_learning.transitions import PRUNE_EVERY, Applied, Command, State, TransitionPairer
 
 T = 1_000_000
 
@@ -58,7 +58,11 @@ def test_hold_and_saturated_steps_give_unusable_transitions_with_the_reason(appl
 
 
 def test_parts_that_can_no_longer_pair_are_dropped_and_counted():
+    """Every PRUNE_EVERY steps the parts beyond the horizon go, counted by reason."""
     pairer = TransitionPairer(T, 5 * T)
     feed(pairer, [State(0, np.zeros(2), np.zeros(2))])          # its successor never comes
     feed(pairer, [State(k * T, np.zeros(2), np.zeros(2)) for k in range(10, 12)])
-    assert pairer.dropped['unpaired state'] == 1
+    assert pairer.dropped['unpaired state'] == 0                # not yet looked at
+    late = PRUNE_EVERY + 20
+    feed(pairer, [State(late * T, np.zeros(2), np.zeros(2))])
+    assert pairer.dropped['unpaired state'] == 3                # 0, 10 and 11; not the newest

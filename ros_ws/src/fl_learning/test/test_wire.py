@@ -4,14 +4,17 @@ import math
 
 import numpy as np
 import pytest
-from fl_msgs.msg import LearningSample
+from builtin_interfaces.msg import Duration
+from fl_msgs.msg import MismatchModel
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
+from fl_learning import gp
 from fl_learning.cdr import ENCAPSULATION_SIZE, layout
 from fl_learning.fixed_layout import FixedLayout
+from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
-from fl_learning.wire import Wire
+from fl_learning.wire import MAX_MODEL_POINTS, SAMPLE_FIELDS, Wire
 
 JOINTS = [f'joint_{i}' for i in range(1, 8)]
 FIELDS = ['header.stamp', 'position', 'velocity', 'effort']
@@ -114,25 +117,94 @@ def test_read_state_of_an_encoded_state_round_trips():
     np.testing.assert_array_equal(reading.qd, qd)
 
 
-def sample_bytes(wire: Wire, stamp: int, next_stamp: int, usable: bool = True) -> bytes:
-    if usable:
-        values = np.linspace(-1, 1, 7)
-        return wire.encode_sample(header__stamp=stamp, next_stamp=next_stamp, q=values, qd=values,
-                                  qdd_desired=values, qdd_gramian=values, compensation=values,
-                                  target=values)
-    msg = LearningSample(name=JOINTS, usable=False, unusable_reason='hold command')
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-    msg.next_stamp.sec, msg.next_stamp.nanosec = divmod(next_stamp, 1_000_000_000)
-    return serialize_message(msg)
+def sample_fields(stamp: int, next_stamp: int, usable: bool = True, value: float = 0.5) -> dict:
+    """One sample of a batch as Wire.encode_samples takes it."""
+    fields = {'header.stamp': stamp, 'next_stamp': next_stamp}
+    if not usable:
+        return {**fields, 'unusable_reason': 'hold command'}
+    values = np.linspace(-1, 1, 7) * value
+    return {**fields, **{name: values for name in SAMPLE_FIELDS[2:]}}
 
 
 @pytest.mark.parametrize('usable', [True, False])
-def test_read_sample_gives_its_window_and_refuses_one_that_ends_before_it_starts(usable):
+def test_read_samples_gives_their_windows_and_refuses_one_that_ends_before_it_starts(usable):
+    """All usable: the fast path; one unusable: the batch is built and read by rclpy."""
     wire = Wire(JOINTS)
-    reading = wire.read_sample(sample_bytes(wire, 3_000_000, 7_000_000, usable))
-    assert (reading.stamp, reading.next_stamp, reading.usable) == (3_000_000, 7_000_000, usable)
-    assert (reading.x is None) == (not usable)
-    for next_stamp in (3_000_000, 2_000_000):
-        with pytest.raises(InvalidInput) as error:
-            wire.read_sample(sample_bytes(wire, 3_000_000, next_stamp, usable))
-        assert error.value.kind == 'duration'
+    good = [sample_fields(k * 1_000_000, (k + 4) * 1_000_000, usable or k != 1) for k in range(3)]
+    readings, rejected = wire.read_samples(wire.encode_samples(6_000_000, good))
+    assert rejected == []
+    assert [(r.stamp, r.next_stamp, r.usable) for r in readings] == [
+        (k * 1_000_000, (k + 4) * 1_000_000, usable or k != 1) for k in range(3)]
+    assert [r.x is None for r in readings] == [not (usable or k != 1) for k in range(3)]
+    np.testing.assert_array_equal(readings[0].y, np.linspace(-1, 1, 7) * 0.5)
+    for next_stamp in (3_000_000, 2_000_000):   # the one bad sample goes, the others stay
+        bad = good[:2] + [sample_fields(3_000_000, next_stamp, usable)]
+        readings, rejected = wire.read_samples(wire.encode_samples(3_000_000, bad))
+        assert len(readings) == 2 and [error.kind for error in rejected] == ['duration']
+
+
+def test_a_batch_of_any_length_is_read_and_a_bad_sample_in_it_is_refused_alone():
+    wire = Wire(JOINTS)
+    for count in (1, 10, 17):
+        batch = [sample_fields(k * 1_000_000, (k + 1) * 1_000_000) for k in range(count)]
+        readings, rejected = wire.read_samples(wire.encode_samples(count * 1_000_000, batch))
+        assert len(readings) == count and not rejected
+    batch = [sample_fields(k * 1_000_000, (k + 1) * 1_000_000) for k in range(3)]
+    batch[1] = sample_fields(1_000_000, 2_000_000, value=np.nan)
+    readings, rejected = wire.read_samples(wire.encode_samples(3_000_000, batch))
+    assert [r.stamp for r in readings] == [0, 2_000_000]
+    assert [error.kind for error in rejected] == ['non_finite']
+    other = Wire([*JOINTS[:-1], 'another_joint'])
+    readings, rejected = wire.read_samples(other.encode_samples(3_000_000, batch[:1]))
+    assert readings == [] and [error.kind for error in rejected] == ['names']
+    with pytest.raises(InvalidInput) as error:
+        wire.read_samples(b'\x00\x01\x00\x00 not a batch')
+    assert error.value.kind == 'encoding'
+
+
+def test_applied_steps_round_trip():
+    wire = Wire(JOINTS)
+    steps = [Applied(0, 0, False), Applied(1_000_000, None, False), Applied(2_000_000, 1_000_000, True)]
+    assert wire.read_applied(wire.encode_applied(2_000_000, steps, [True, False, False])) == steps
+
+
+def model(points: int = 5, terms: int = 2) -> gp.PosteriorMean:
+    rng = np.random.default_rng(0)
+    features = gp.InputFeatures(gp.Normalization(rng.uniform(1, 2, 21), rng.uniform(1, 2, 7)), 0.1)
+    return gp.PosteriorMean(features, tuple(gp.KernelExpansion(
+        rng.uniform(0.5, 2, (7, 28)), rng.uniform(0.5, 2, 7), rng.normal(size=(points, 28)),
+        rng.normal(size=(7, points))) for _ in range(terms)))
+
+
+def test_a_model_version_round_trips_and_predicts_the_same_to_the_bit():
+    wire, sent = Wire(JOINTS), model()
+    reading = wire.read_model(wire.encode_model(50_000_000, 3, 60_000_000, 50_000_000, 123, sent))
+    assert (reading.stamp, reading.version, reading.valid_from, reading.valid_for,
+            reading.samples_absorbed, reading.model.points) == (
+        50_000_000, 3, 60_000_000, 50_000_000, 123, 10)
+    x = np.linspace(-1, 1, 21)
+    np.testing.assert_array_equal(reading.model.predict(x[:7], x[7:14], x[14:]),
+                                  sent.predict(x[:7], x[7:14], x[14:]))
+    empty = wire.read_model(wire.encode_model(0, 0, 0, 60_000_000, 0, model(terms=0)))
+    np.testing.assert_array_equal(empty.model.predict(x[:7], x[7:14], x[14:]), np.zeros(7))
+
+
+@pytest.mark.parametrize('damage, kind', [
+    (lambda m: setattr(m, 'name', [*JOINTS[:-1], 'another_joint']), 'names'),
+    (lambda m: setattr(m.terms[0], 'weights', [np.nan] * len(m.terms[0].weights)), 'model'),
+    (lambda m: setattr(m.terms[0], 'weights', m.terms[0].weights[:-1]), 'model'),
+    (lambda m: setattr(m.terms[0], 'points', m.terms[0].points[:-1]), 'model'),
+    (lambda m: setattr(m, 'output_scales', [0.0] * 7), 'model'),
+    (lambda m: setattr(m, 'input_scales', [1.0] * 14), 'model'),
+    (lambda m: setattr(m.terms[0], 'dim', 21), 'model'),
+    (lambda m: setattr(m.terms[0], 'dim', 0), 'model'),
+    (lambda m: setattr(m, 'valid_for', Duration()), 'duration'),
+    (lambda m: setattr(m.terms[0], 'points', [0.0] * 28 * (MAX_MODEL_POINTS + 1)), 'size'),
+])
+def test_a_bad_model_version_is_refused_with_its_kind(damage, kind):
+    wire = Wire(JOINTS)
+    msg = deserialize_message(wire.encode_model(0, 1, 0, 50_000_000, 5, model()), MismatchModel)
+    damage(msg)
+    with pytest.raises(InvalidInput) as error:
+        wire.read_model(serialize_message(msg))
+    assert error.value.kind == kind

@@ -5,8 +5,10 @@ preview stamped t_j and publishes ``/fl/acceleration_command`` valid over [t_j +
 (pipelined one period ahead, see fl_mpc.pipeline). The first tick also publishes the committed
 initial input for [t_j, t_j + T): zero acceleration, status INITIAL.
 
-``/joint_states`` arrives at 1 kHz; the node reads each message's stamp from its CDR bytes and
-decodes (and validates) only the states it plans from. In lockstep it waits for the preview of its tick
+It takes the plant's throttled states, ``/joint_states_throttle`` (sensor_msgs/JointState every
+MPC period): the node wakes at its own rate, not the plant's. Remapped to a 1 kHz
+``/joint_states`` (a robot without a throttled topic) it works the same: it reads each
+message's stamp from its CDR bytes and decodes (and validates) only the states it plans from. In lockstep it waits for the preview of its tick
 (``peer_timeout``, then an error naming the reference topic); in realtime it plans from the newest
 tick it has the preview of and counts the ticks it skipped.
 """
@@ -25,8 +27,9 @@ from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
-from fl_learning.validation import InvalidInput
+from fl_learning.taps import create_publisher
 from fl_learning.transitions import State
+from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 from fl_mpc.pipeline import PlanStatus
 from fl_mpc.preview import PreviewWindow
@@ -45,7 +48,7 @@ class MpcNode(Node):
                                     'for the preview of a tick', (0.01, 3600.0))
         model = nominal_model(self)
         self.names = list(model.joint_names)
-        self.wire = Wire(self.names)
+        self.wire = Wire(self.names, settings.preview_points)   # the fast path of its previews
         self.period_ns = settings.period_ns
         try:
             self.planner = build_planner(model.limits, settings)
@@ -57,9 +60,10 @@ class MpcNode(Node):
         self.first_tick = True
         self.last_tick = -1
         self.skipped = 0
-        self.command_pub = self.create_publisher(AccelerationCommand, topics.ACCELERATION_COMMAND,
+        self.command_pub = create_publisher(self, AccelerationCommand, topics.ACCELERATION_COMMAND,
                                                  qos.LOOP)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos.LOOP, raw=True)
+        self.create_subscription(JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP,
+                                 raw=True)
         self.create_subscription(ReferencePreview, topics.REFERENCE_PREVIEW, self._on_preview,
                                  qos.LOOP, raw=True)
         self.watchdog = Watchdog(self.peer_timeout)
@@ -69,12 +73,13 @@ class MpcNode(Node):
     def _on_state(self, data: bytes) -> None:
         stamp = leading_stamp_ns(data)
         if stamp is None:
-            return self.rejections.reject(topics.JOINT_STATES, 'encoding', 'unreadable stamp')
+            return self.rejections.reject(topics.JOINT_STATES_THROTTLE, 'encoding',
+                                          'unreadable stamp')
         if stamp % self.period_ns == 0 and stamp > self.last_tick:
             try:   # validated on arrival: a bad message never displaces the tick's real state
                 self.ticks[stamp] = self.wire.read_state(data)
             except InvalidInput as error:
-                return self.rejections.reject(topics.JOINT_STATES, error.kind, str(error))
+                return self.rejections.reject(topics.JOINT_STATES_THROTTLE, error.kind, str(error))
             self._plan_ready()
 
     def _on_preview(self, data: bytes) -> None:

@@ -5,11 +5,13 @@ within the limits, joint 7 at rest). A trajectory_msgs/JointTrajectory received 
 ``/fl/reference_trajectory`` replaces it (times relative to its header stamp; a zero stamp means
 "from now"), interpolated by fl_mpc.reference.TrajectoryReference.
 
-For every plant step t_k (the stamps of valid ``/joint_states``; the state itself is not used) it
-publishes ``/fl/reference`` (sensor_msgs/JointState: desired position and
-velocity at t_k), so a bag holds what was demanded at every step; at every multiple of
-``preview_period`` it publishes ``/fl/reference_preview`` (fl_msgs/ReferencePreview: the
-reference at t_j + i T_p, i = 0 … preview_points − 1) for the MPC.
+It follows the plant's throttled states (``/joint_states_throttle``, one every MPC period; their
+stamps only, the states are not used): at each, t_j, it publishes ``/fl/reference``
+(sensor_msgs/JointState: desired position and velocity) for every plant step since the state
+before, up to t_j, so that a bag holds what was demanded at every step while the node wakes at
+the MPC's rate; at every multiple of ``preview_period`` it publishes ``/fl/reference_preview``
+(fl_msgs/ReferencePreview: the reference at t_j + i T_p, i = 0 … preview_points − 1) for the
+MPC. Remapped to ``/joint_states`` it does the same one step at a time.
 """
 
 import sys
@@ -26,6 +28,7 @@ from fl_learning.node_runtime import ConfigurationError, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
+from fl_learning.taps import create_publisher
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 from fl_mpc.preview import PreviewWindow
@@ -49,6 +52,8 @@ class ReferenceNode(Node):
         self.preview_points = declare(self, 'preview_points', defaults.preview_points, 'points per '
                                       'preview (must cover the MPC horizon plus its one-period '
                                       'pipeline)', (2, 10000))
+        self.period_ns = round(1e9 / declare(self, 'rate', 1000.0, 'plant steps per second of sim '
+                                             'time [Hz]: one demand per step', (10.0, 10000.0)))
         model = nominal_model(self)
         self.names = list(model.joint_names)
         self.limits = model.limits
@@ -65,11 +70,12 @@ class ReferenceNode(Node):
             raise ConfigurationError(f'reference task {task!r}: {error}') from error
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.last_stamp = -1
-        self.reference_pub = self.create_publisher(JointState, topics.REFERENCE, qos.LOOP)
-        self.preview_pub = self.create_publisher(ReferencePreview, topics.REFERENCE_PREVIEW, qos.LOOP)
+        self.reference_pub = create_publisher(self, JointState, topics.REFERENCE, qos.LOOP)
+        self.preview_pub = create_publisher(self, ReferencePreview, topics.REFERENCE_PREVIEW, qos.LOOP)
         self.create_subscription(JointTrajectory, topics.REFERENCE_TRAJECTORY, self._on_trajectory,
                                  qos.COMMAND_INPUT)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos.LOOP, raw=True)
+        self.create_subscription(JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP,
+                                 raw=True)
         self.get_logger().info(f'reference ready: {task} task, preview {self.preview_points} '
                                f'points every {self.preview_period_ns * 1e-6:g} ms')
 
@@ -77,12 +83,14 @@ class ReferenceNode(Node):
         try:   # only the stamp is used, but a malformed state must not set the clock of demands
             stamp = self.wire.read_state(data).stamp
         except InvalidInput as error:
-            return self.rejections.reject(topics.JOINT_STATES, error.kind, str(error))
+            return self.rejections.reject(topics.JOINT_STATES_THROTTLE, error.kind, str(error))
         if stamp <= self.last_stamp:
             return  # a repeated or old step: the demand for it is out already
+        first = stamp if self.last_stamp < 0 else self.last_stamp + self.period_ns
         self.last_stamp = stamp
-        q, qd, _ = self.reference.sample(stamp * 1e-9)
-        self.reference_pub.publish(self.wire.encode_reference(stamp, q, qd))
+        for step in range(first, stamp + 1, self.period_ns):
+            q, qd, _ = self.reference.sample(step * 1e-9)
+            self.reference_pub.publish(self.wire.encode_reference(step, q, qd))
         if stamp % self.preview_period_ns == 0:
             window = PreviewWindow.sample(self.reference, stamp, self.preview_period_ns,
                                           self.preview_points)

@@ -10,5 +10,5 @@ float64[] compensation            # f, the learned model-mismatch torque [N m]
 float64[] qdd_desired             # q̈_d used [rad/s^2]
 
 builtin_interfaces/Time acceleration_stamp   # header stamp of the AccelerationCommand used (zero: none yet)
-uint64 samples_absorbed           # learning samples absorbed by the compensator before this command
+uint64 model_version              # version of the MismatchModel that gave the compensation (0: none yet)
 float64 compute_time_us           # state received -> command published [µs, wall clock]

@@ -8,23 +8,26 @@ loop's states to the last bit. Per step k:
 
 1. measure x_k = (q_k, q̇_k) (encoder);
 2. q̈_d,k = qdd_source(k, t_k, q_k, q̇_k)  (the MPC's command valid at t_k, or a stand-in);
-3. the controller absorbs the samples step k may use and computes τ_k = M̂ q̈_d + η̂ + f_k;
+3. the learner's model version valid at step k (fl_learning.learning: it has learned from the
+   samples its schedule gives it) becomes the controller's compensator, which computes
+   τ_k = M̂ q̈_d + η̂ + f_k;
 4. plant step (torque saturated at the effort limits);
 5. measure x_{k+1}; the dataset's transition k: q̈_g,k = gramian_acceleration(x_k, x_{k+1}),
    Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k, unusable if the torque saturated; the sample ending at k
-   (the mean over the last ``sample_window`` transitions, fl_learning.sample_window) is queued
-   for learning.
+   (the mean over the last ``sample_window`` transitions, fl_learning.sample_window) is offered
+   to the learner.
 
 All controller-side quantities use measured states only; the log also keeps the plant's ground
 truth for evaluation.
 """
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
 from fl_learning.controller import CompensatedFL
+from fl_learning.learning import ScheduledLearner
 from fl_learning.sample_window import SampleWindow, transition_values
 from fl_learning.validation import finite_vector
 from fl_mpc.reference import Reference
@@ -66,7 +69,7 @@ class ClosedLoopLog:
     compensation: np.ndarray      # f_k
     qdd_gramian: np.ndarray       # q̈_g,k
     target: np.ndarray            # Y_k (eq. 12)
-    samples_absorbed: np.ndarray  # samples the controller had learned from before step k
+    samples_absorbed: np.ndarray  # samples the model version of step k had learned from
     # ground truth (plant)
     tau_applied: np.ndarray
     saturated: np.ndarray
@@ -77,13 +80,15 @@ class ClosedLoopLog:
     payload_attached: np.ndarray
 
 
-def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSource,
-                    steps: int, sample_window: int = 1) -> ClosedLoopLog:
+def run_closed_loop(plant: Plant, controller: CompensatedFL, learner: Optional[ScheduledLearner],
+                    qdd_source: QddSource, steps: int, sample_window: int = 1) -> ClosedLoopLog:
     """Run ``steps`` control periods from the plant's current state and log them.
 
-    :param controller: the FL law and its learner (``CompensatedFL(model, None)`` for nominal FL);
-        its model is the a priori M̂, η̂ (the plant's ground-truth mismatch is relative to
-        ``plant.nominal``: pass the same model for comparable figures).
+    :param controller: the FL law (``CompensatedFL(model)`` for nominal FL, or with a fixed
+        compensator); its model is the a priori M̂, η̂ (the plant's ground-truth mismatch is
+        relative to ``plant.nominal``: pass the same model for comparable figures).
+    :param learner: learns from the samples and gives the controller its compensator, one model
+        version after the other; None: the controller's compensator stays.
     :param sample_window: transitions per learning sample (the dataset node's ``sample_window``).
     :raises ValueError: on steps < 1, sample_window < 1, or a q̈_d of the wrong shape.
     """
@@ -100,12 +105,16 @@ def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSour
     payload = np.empty(steps, dtype=bool)
     absorbed = np.zeros(steps, dtype=int)
     window = SampleWindow(sample_window, sample_window)
+    versions = {version.index: version for version in learner.ready()} if learner else {}
     q, qd = plant.measure()
     for row in range(steps):
         k = plant.k
         qdd_desired = finite_vector('qdd_source output', qdd_source(k, plant.t, q, qd), n)
-        controller.prepare(k)
-        absorbed[row] = controller.absorbed
+        if learner is not None:
+            version = versions[learner.schedule.version_at(k)]
+            versions = {index: v for index, v in versions.items() if index >= version.index}
+            controller.compensator = version.model
+            absorbed[row] = version.samples_absorbed
         step = controller.command(q, qd, qdd_desired)
         truth = plant.step(step.torque.tau)
         q_next, qd_next = plant.measure()
@@ -113,7 +122,9 @@ def run_closed_loop(plant: Plant, controller: CompensatedFL, qdd_source: QddSour
                                    period)
         usable = not truth.saturated.any()
         for sample in window.add(k, values if usable else None):
-            controller.queue(sample.index, sample.x, sample.y, sample.usable)
+            if learner is not None:
+                versions.update((v.index, v) for v in learner.offer(sample.index, sample.x,
+                                                                     sample.y, sample.usable))
         t[row], saturated[row], payload[row] = truth.t, truth.saturated, truth.payload_attached
         for name, value in (('q', truth.position), ('qd', truth.velocity), ('q_measured', q),
                             ('qd_measured', qd), ('qdd_desired', qdd_desired), ('tau', step.torque.tau),

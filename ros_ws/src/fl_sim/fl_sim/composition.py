@@ -1,7 +1,7 @@
 """The node graph's modules composed in one process, with the nodes' default settings.
 
-Plant (fl_sim.plant), FL controller with GP (fl_learning.controller), Gramian dataset
-(fl_sim.closed_loop) and pipelined MPC on the reference preview (fl_mpc.settings), run in
+Plant (fl_sim.plant), FL controller (fl_learning.controller) with the GP learner's model versions
+(fl_learning.learning), Gramian dataset (fl_sim.closed_loop) and pipelined MPC on the reference preview (fl_mpc.settings), run in
 lockstep by :func:`fl_sim.closed_loop.run_closed_loop`. A lockstep graph run with the same
 parameters produces the same ``/joint_states`` (tests/test_graph.py) — this is its reference,
 and the in-process ceiling of ``scripts/bench graph``.
@@ -13,8 +13,9 @@ from typing import Callable, Tuple
 
 import numpy as np
 
-from fl_learning.controller import CompensatedFL, Compensator, LearningSettings, build_controller
+from fl_learning.controller import CompensatedFL, Compensator
 from fl_learning.robot_model import RobotModel
+from fl_learning.settings import LearningSettings, build_learner
 from fl_mpc.reference import Reference, SinusoidalReference
 from fl_mpc.settings import PlannedAccelerations, PlannerSettings, build_planner
 from fl_sim.closed_loop import ClosedLoopLog, run_closed_loop
@@ -57,11 +58,10 @@ def run_in_process(composition: Composition, steps: int, nominal: RobotModel | N
     plant = Plant(nominal, composition.plant)
     settings = composition.learning
     if compensator is None:
-        controller = build_controller(nominal, settings)
+        controller, learner = CompensatedFL(nominal), build_learner(nominal, settings)
     else:
-        controller = CompensatedFL(nominal, compensator(plant), None, settings.sample_delay,
-                                   settings.stride)
+        controller, learner = CompensatedFL(nominal, compensator(plant)), None
     planner = build_planner(nominal.limits, composition.planner)
     period_ns = round(composition.plant.period * 1e9)
     accelerations = PlannedAccelerations(planner, composition.reference, composition.planner, period_ns)
-    return run_closed_loop(plant, controller, accelerations, steps, settings.sample_window)
+    return run_closed_loop(plant, controller, learner, accelerations, steps, settings.sample_window)

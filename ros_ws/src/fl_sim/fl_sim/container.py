@@ -1,15 +1,16 @@
 """container: several of the graph's nodes in one process, e.g. ``container plant controller``.
 
 rmw_fastrtps delivers between the nodes of one process without crossing process boundaries,
-which measured here is about ten times cheaper in CPU per message than between processes
+which measured here is several times cheaper in CPU per message than between processes
 (``./scripts/bench graph``); the nodes then share one thread. The graph's nodes are reactive
-(fl_learning.node_runtime), so any set of them can share the process; the realtime plant, which
-keeps a wall-clock schedule of its own, cannot. Parameters reach each node by its name, as with
-separate processes (``--ros-args --params-file FILE``).
+(fl_learning.node_runtime), so any set of them can share the process; the realtime plant's
+wall-clock schedule drives the process's loop and serves the other nodes between its ticks.
+Parameters reach each node by its name, as with separate processes
+(``--ros-args --params-file FILE``).
 
 Usage: container NODE [NODE ...] [--ros-args ...]   with NODE one of: plant, controller,
-dataset, mpc, reference, recorder (constructed in the order given; put the plant first, it
-publishes the robot description the others wait for). A recorder in the container records the
+dataset, learner, mpc, reference, recorder (constructed in the order given; put the plant
+first, it publishes the robot description the others wait for). A recorder in the container records the
 other nodes' topics in-process, which spares their publishers the cost of a remote reader; it
 closes its bag when the container shuts down.
 """
@@ -21,6 +22,7 @@ from rclpy.node import Node
 
 from fl_learning.controller_node import ControllerNode
 from fl_learning.dataset_node import DatasetNode
+from fl_learning.learner_node import LearnerNode
 from fl_learning.node_runtime import run_nodes
 from fl_mpc.mpc_node import MpcNode
 from fl_mpc.reference_node import ReferenceNode
@@ -28,7 +30,8 @@ from fl_sim.plant_node import PlantNode
 from fl_sim.recorder_node import RecorderNode
 
 NODES: Dict[str, Callable[[], Node]] = {'plant': PlantNode, 'controller': ControllerNode,
-                                        'dataset': DatasetNode, 'mpc': MpcNode,
+                                        'dataset': DatasetNode, 'learner': LearnerNode,
+                                        'mpc': MpcNode,
                                         'reference': ReferenceNode, 'recorder': RecorderNode}
 
 

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_sim import pingpong
-from fl_sim.graph import LAYOUTS, GraphOptions, run_graph
+from fl_sim.graph import DEFAULT_LAYOUT, LAYOUTS, GraphOptions, run_graph
 from fl_sim.payload import attach_time
 from fl_sim.recorded_run import load_run
 from fl_sim.report import readme_section, replace_section, report_markdown, scenarios_wall
@@ -31,7 +31,7 @@ from fl_sim.run_metrics import analyze
 class Scenario:
     name: str
     description: str
-    gp: str                                     # the controller's model: sparse | exact | none
+    gp: str                                     # the learner's model: sparse | exact | none
     parameters: Dict[str, Dict[str, object]] = field(default_factory=dict)
 
 
@@ -46,8 +46,8 @@ EXACT_CAPACITY = 1000       # points of the exact GP (an update costs ~35 ms at 
 
 def exact_stride(duration: float) -> int:
     """The exact GP learns from every n-th sample, n such that its capacity spans the run (the
-    paper's GP keeps all data; at the controller's stride it would be full, and stop learning,
-    after a fifth of a 20 s run), at least the controller's default stride."""
+    paper's GP keeps all data; at the learner's stride it would be full, and stop learning,
+    after a fifth of a 20 s run), at least the learner's default stride."""
     settings = LearningSettings()
     return max(settings.stride, math.ceil(duration * settings.rate / EXACT_CAPACITY))
 
@@ -61,7 +61,7 @@ def scenarios(duration: float) -> Dict[str, Scenario]:
         Scenario('gp', 'FL + online sparse GP (the paper\'s method, our GP)', 'sparse'),
         Scenario('gp-exact', f'FL + the paper\'s exact GP, {EXACT_CAPACITY} points: every '
                  f'{stride}th sample, spread over the run', 'exact',
-                 {'controller': {'capacity': EXACT_CAPACITY, 'learn_stride': stride}}),
+                 {'learner': {'capacity': EXACT_CAPACITY, 'learn_stride': stride}}),
         Scenario('payload', f'gp, a {PAYLOAD_MASS:g} kg payload attached at the flange at '
                  f'{attach:g} s', 'sparse',
                  {'plant': {'payload_mass': PAYLOAD_MASS, 'payload_attach_time': attach}}),
@@ -147,8 +147,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--last', type=float, help='the final window of the targets [s] '
                         f'(default 5; quick {QUICK["last"]:g})')
-    parser.add_argument('--layout', default='grouped', choices=sorted(LAYOUTS),
-                        help='process layout (fl_graph --layout; default grouped)')
+    parser.add_argument('--layout', default=DEFAULT_LAYOUT, choices=sorted(LAYOUTS),
+                        help=f'process layout (fl_graph --layout; default {DEFAULT_LAYOUT})')
     parser.add_argument('--quick', action='store_true',
                         help='smoke version: every step of the job on short '
                         'scenarios (too short for the targets)')

@@ -1,7 +1,8 @@
 """Bring up the whole graph as separate processes, run it, stop it cleanly (``scripts/fl_graph``).
 
-Order: a recorder process of its own first, then controller, dataset, mpc and reference, the
-plant last with ``autostart`` off (each in its process, or grouped, see ``LAYOUTS``). Once every
+Order: a recorder process of its own first, then controller, dataset, learner, mpc and
+reference, the plant's process last, with ``autostart`` off (see ``LAYOUTS`` for which nodes
+share a process). Once every
 topic of the loop has its publisher and subscribers on the graph, and the recorder subscribes to
 every published topic, the plant's ``~/start`` service starts stepping.
 Progress (sim time, real-time factor, samples, active-set size) comes from the status topics.
@@ -27,7 +28,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Set, Tuple
 
 import rclpy
 import yaml
@@ -43,42 +44,84 @@ from fl_mpc.reference import SinusoidalReference
 from fl_sim.composition import task_start
 from fl_sim.processes import NodeProcess, ros_arguments
 
-LOOP_NODES = ('plant', 'controller', 'dataset', 'mpc', 'reference', 'recorder')
+NODES = ('plant', 'controller', 'dataset', 'reference', 'recorder', 'learner', 'mpc')
 EXECUTABLES = {'recorder': ('fl_sim', 'recorder'), 'controller': ('fl_learning', 'controller'),
-               'dataset': ('fl_learning', 'dataset'), 'mpc': ('fl_mpc', 'mpc'),
-               'reference': ('fl_mpc', 'reference'), 'plant': ('fl_sim', 'plant')}
+               'dataset': ('fl_learning', 'dataset'), 'learner': ('fl_learning', 'learner'),
+               'mpc': ('fl_mpc', 'mpc'), 'reference': ('fl_mpc', 'reference'),
+               'plant': ('fl_sim', 'plant')}
 
-# How the nodes are spread over processes (the recorder only when recording).
-# separate: one process per node (the default, as with `ros2 run`); grouped: the 1 kHz loop and
-# the recorder in one process (in-process delivery, ~10x cheaper per message than between
-# processes, bench graph), the 200 Hz planner and the reference in another, so the two cores
-# share the work; apart: the plant alone (as a robot's driver is) and every other node in one
-# process, so that each step's messages cross to one other process only; single: all in one.
+# How the nodes are spread over processes (the recorder only when recording, the learner only
+# with a GP); within a process, in this order (the plant first: it latches the URDF the others
+# wait for).
+# loop (the default): the 1 kHz loop (plant, controller, dataset, reference) and the recorder in
+#   one process, where each step's messages are delivered in-process and recorded inside their
+#   publishers (bench graph: a publish with a reader in another process costs several times one
+#   without), and beside it the learner and the 200 Hz MPC, each in a process of its own,
+#   taking batches and throttled states: learning never waits in the control path, and a long
+#   update never delays a plan;
+# driver: the same with the plant alone, as a robot's driver runs: state and torque cross
+#   processes every step;
+# separate: one process per node, as with `ros2 run`; single: all in one.
+LOOP = ('plant', 'controller', 'dataset', 'reference', 'recorder')
+BESIDE = ('learner', 'mpc')
+
+
+#: SCHED_FIFO priorities (where the system permits): the MPC's short plans must not wait behind
+#: the learner's updates on their CPU (a plan published 1-5 ms late in 1 of 10 ticks without
+#: it, bench graph), and in realtime the loop keeps its wall-clock schedule ahead of everything.
+MPC_PRIORITY = 20
+LOOP_PRIORITY = 30
+
+
+def process_priority(group: Sequence[str], mode: str) -> Optional[int]:
+    """The real-time priority of a process of ``group``'s nodes (None: the default policy)."""
+    if 'plant' in group and mode == 'realtime':
+        return LOOP_PRIORITY
+    if 'mpc' in group and not set(group) & set(LOOP):
+        return MPC_PRIORITY
+    return None
+
+
+def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
+    """The CPUs a process of ``group``'s nodes is pinned to (GraphOptions.pin): the loop's nodes
+    share the first, the learner and the MPC the others; None on one CPU.
+
+    Why: a message that wakes a process lets the kernel run that process on the waking one's
+    CPU, and the loop's process then waits for a solve or an update to finish. Measured here
+    (``bench graph``), a publish to the MPC's process cost ~1.1 ms unpinned and ~80 µs pinned.
+    The hyperparameter fits' worker runs at the lowest priority on every CPU
+    (fl_learning.fit_worker): it takes the time the two processes leave.
+    """
+    if cpu_count < 2:
+        return None
+    return (({0} if set(group) & set(LOOP) else set())
+            | (set(range(1, cpu_count)) if set(group) & set(BESIDE) else set()))
 LAYOUTS = {
-    'separate': tuple((name,) for name in LOOP_NODES),
-    'grouped': (('plant', 'controller', 'dataset'), ('mpc', 'reference', 'recorder')),
-    'apart': (('plant',), tuple(name for name in LOOP_NODES if name != 'plant')),
-    'single': (LOOP_NODES,),
+    'loop': (LOOP, ('learner',), ('mpc',)),
+    'driver': (('plant',), LOOP[1:], ('learner',), ('mpc',)),
+    'separate': tuple((name,) for name in NODES),
+    'single': (NODES,),
 }
-
-
-def plant_alone(layout: str) -> bool:
-    """The layout runs the plant in a process of its own (what realtime mode needs)."""
-    return ('plant',) in LAYOUTS[layout]
+DEFAULT_LAYOUT = 'loop'
 
 
 # [s] to discover another graph's publishers before starting this one (1.3-2.1 s measured beside
 # a running graph on 2 cores)
 DISCOVERY_WAIT = 2.0
 
-# topic -> (publisher nodes, subscriber nodes) the loop cannot start without.
+# topic -> (publisher nodes, subscriber nodes) the loop cannot start without; the learner's
+# only when it runs.
 WIRING = {
-    topics.JOINT_STATES: (('plant',), ('controller', 'dataset', 'mpc', 'reference')),
+    topics.JOINT_STATES: (('plant',), ('controller', 'dataset')),
+    topics.JOINT_STATES_THROTTLE: (('plant',), ('mpc', 'reference')),
     topics.TORQUE_COMMAND: (('controller',), ('plant', 'dataset')),
     topics.APPLIED_COMMAND: (('plant',), ('dataset',)),
-    topics.SAMPLES: (('dataset',), ('controller',)),
     topics.ACCELERATION_COMMAND: (('mpc',), ('controller',)),
     topics.REFERENCE_PREVIEW: (('reference',), ('mpc',)),
+}
+LEARNER_WIRING = {
+    topics.SAMPLES: (('dataset',), ('learner',)),
+    topics.MISMATCH_MODEL: (('learner',), ('controller',)),
 }
 
 
@@ -88,8 +131,8 @@ class GraphOptions:
 
     duration: float = 10.0
     mode: str = 'lockstep'
-    layout: str = 'separate'         # see LAYOUTS
-    gp: str = 'sparse'               # sparse | exact | none (the controller's model)
+    layout: str = DEFAULT_LAYOUT     # see LAYOUTS
+    gp: str = 'sparse'               # sparse | exact | none (the learner's model; none: no learner)
     seed: int = 0
     record: Optional[Path] = None
     params_files: List[Path] = field(default_factory=list)
@@ -98,6 +141,7 @@ class GraphOptions:
     start_timeout: float = 60.0
     wall_timeout: Optional[float] = None   # default: 20 x duration + 120 s
     progress: bool = True
+    pin: bool = True                 # pin the processes to CPUs, with priorities (process_cpus)
     # Look for another graph for DISCOVERY_WAIT s before starting. False: the caller has just
     # done so (the experiment's later scenarios); the check during the run stays.
     check_domain: bool = True
@@ -129,11 +173,15 @@ def node_parameters(options: GraphOptions) -> Dict[str, Dict[str, object]]:
         'plant': {**common, **mode, 'seed': options.seed, 'duration': options.duration,
                   'autostart': False, 'initial_position': q0.tolist(),
                   'initial_velocity': qd0.tolist()},
-        'controller': {**common, **mode, 'gp': options.gp},
+        'controller': {**common, **mode, 'compensation': options.gp != 'none'},
         'dataset': {**common},
         'mpc': {**common, **mode},
         'reference': {**common},
     }
+    if options.gp != 'none':
+        parameters['learner'] = {**common, **mode, 'gp': options.gp}
+        if options.pin:
+            parameters['learner']['fit_cpus'] = list(range(os.cpu_count() or 1))
     if options.record is not None:
         parameters['recorder'] = {'output': str(options.record), 'topics': list(topics.GRAPH_TOPICS)}
     for node, values in options.parameters.items():
@@ -164,6 +212,8 @@ class Graph:
         self.start_client = self.node.create_client(Trigger, '/plant/start',
                                                     qos_profile=qos_profile_system_default)
         self.processes: Dict[str, NodeProcess] = {}
+        self.wiring = {**WIRING, **(LEARNER_WIRING if options.gp != 'none' else {})}
+        self.warned_priority = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -192,8 +242,16 @@ class Graph:
             package, executable = 'fl_sim', 'container'
             arguments = [*group, *arguments]
         label = '+'.join(group)
-        self.processes[label] = NodeProcess(package, executable, self.run_dir / 'logs' / f'{label}.log',
-                                            arguments, env).start()
+        pin = self.options.pin
+        cpus = process_cpus(group, os.cpu_count() or 1) if pin else None
+        priority = process_priority(group, self.options.mode) if pin else None
+        process = NodeProcess(package, executable, self.run_dir / 'logs' / f'{label}.log',
+                              arguments, env, cpus, priority).start()
+        self.processes[label] = process
+        if priority is not None and not process.realtime() and not self.warned_priority:
+            self.warned_priority = True
+            _say(self.options, f'{label}: real-time priority not permitted here; it runs at the '
+                               'default priority (expect later plans and commands)')
 
     def dead(self) -> Optional[str]:
         """Label (its nodes, joined by '+') of a process that has exited, if any."""
@@ -205,23 +263,24 @@ class Graph:
     def wired(self) -> List[str]:
         """Missing endpoints, as 'topic: publisher/subscriber node' lines (empty: all there)."""
         missing = []
-        for topic, (publishers, subscribers) in WIRING.items():
+        for topic, (publishers, subscribers) in self.wiring.items():
             offered = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
             taken = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
             missing += [f'{topic}: publisher {n}' for n in publishers if n not in offered]
             missing += [f'{topic}: subscriber {n}' for n in subscribers if n not in taken]
         if self.options.record is not None:  # the recorder takes every topic that has a publisher
-            for topic in topics.GRAPH_TOPICS:
-                if (self.node.get_publishers_info_by_topic(topic) and 'recorder' not in
-                        {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}):
-                    missing.append(f'{topic}: subscriber recorder')
+            log = next(process.log() for label, process in self.processes.items()
+                       if 'recorder' in label.split('+'))
+            missing += [f'{topic}: recorder' for topic in topics.GRAPH_TOPICS
+                        if self.node.get_publishers_info_by_topic(topic)
+                        and f'recording {topic} [' not in log]
         return missing
 
     def intruders(self, ours: int) -> List[str]:
         """'topic: node ×n' for each loop publisher on the domain more than ``ours`` times (0
         before this graph's nodes start, 1 after): another graph's (empty: none)."""
         found = []
-        for topic, (publishers, _) in WIRING.items():
+        for topic, (publishers, _) in self.wiring.items():
             names = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
             found += [f'{topic}: {name} ×{names.count(name)}' for name in publishers
                       if names.count(name) > ours]
@@ -276,17 +335,15 @@ class Graph:
 def run_graph(options: GraphOptions) -> GraphResult:
     """Run the graph as ``options`` say; never raises for a node failure (see the result).
 
-    :raises ValueError: for an unknown layout, or realtime mode with the plant sharing a process.
+    :raises ValueError: for an unknown layout.
     """
     if options.layout not in LAYOUTS:
         raise ValueError(f'layout must be one of {sorted(LAYOUTS)}, got {options.layout!r}')
-    if options.mode == 'realtime' and not plant_alone(options.layout):
-        raise ValueError('realtime mode needs a layout with the plant alone (separate, apart): '
-                         'the plant keeps its own wall-clock schedule in a process of its own')
     options.run_dir.mkdir(parents=True, exist_ok=True)
     params_file = write_params_file(options.run_dir / 'params.yaml', node_parameters(options))
-    groups = [tuple(n for n in group if n != 'recorder' or options.record is not None)
-              for group in LAYOUTS[options.layout]]
+    absent = {name for name, absent in (('recorder', options.record is None),
+                                        ('learner', options.gp == 'none')) if absent}
+    groups = [tuple(n for n in group if n not in absent) for group in LAYOUTS[options.layout]]
     groups = [group for group in groups if group]
     wall_timeout = options.wall_timeout or 20.0 * options.duration + 120.0
     with stop_request.counting() as stopped:
@@ -433,9 +490,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--duration', type=float, default=10.0, help='sim seconds (default 10)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
-    parser.add_argument('--layout', choices=sorted(LAYOUTS), default='separate',
-                        help='nodes per process: separate (one each, default), grouped (the 1 kHz '
-                        'loop in one process), apart (the plant alone, the rest in one), single')
+    parser.add_argument('--layout', choices=sorted(LAYOUTS), default=DEFAULT_LAYOUT,
+                        help='nodes per process: loop (the 1 kHz loop and the recorder in one, '
+                        'the learner and the MPC in another; default), driver (the same with the '
+                        'plant alone), separate (one each), single (all in one)')
     parser.add_argument('--gp', choices=('on', 'off', 'sparse', 'exact'), default='on',
                         help='GP compensation: on (= sparse), exact (the paper\'s GP), off')
     parser.add_argument('--seed', type=int, default=0)
@@ -447,6 +505,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--run-dir', type=Path, help='where logs and the parameter file go '
                         '(default runs/graph-<time>)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    parser.add_argument('--no-pin', action='store_true', help='leave the processes to the '
+                        "scheduler (default: the loop's on the first CPU, the learner's and the "
+                        "MPC's on the others, the MPC and the realtime loop at real-time "
+                        'priorities where permitted)')
     args = parser.parse_args(argv)
     parameters: Dict[str, Dict[str, object]] = {}
     for node, name, value in args.set:
@@ -455,7 +517,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     options = GraphOptions(duration=args.duration, mode=args.mode, layout=args.layout,
                            gp={'on': 'sparse', 'off': 'none'}.get(args.gp, args.gp), seed=args.seed,
                            record=args.record, params_files=args.params, parameters=parameters,
-                           run_dir=run_dir, progress=not args.quiet)
+                           run_dir=run_dir, progress=not args.quiet, pin=not args.no_pin)
     result = run_graph(options)
     print(f'fl_graph: {result.message}' if result.exit_code == 0
           else f'fl_graph: FAILED: {result.message}', file=sys.stdout if result.exit_code == 0 else sys.stderr)

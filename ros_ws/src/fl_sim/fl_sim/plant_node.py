@@ -1,8 +1,10 @@
 """plant: the simulated arm (fl_sim.plant) at 1 kHz behind ROS topics.
 
-Publishes ``/joint_states`` (measured q, q̇; effort = torque applied, for logging only),
-``/fl_sim/applied_command`` (which command the drive applied over each step), ``/fl_sim/ground_truth``
-(evaluation only), ``/clock`` (sim time t_k = k T, every ``clock_period``), latched
+Publishes ``/joint_states`` (measured q, q̇; effort = torque applied, for logging only) every
+step, the same state every ``throttle_period`` on ``/joint_states_throttle`` (for nodes that
+need fewer, such as the 200 Hz MPC), ``/fl_sim/applied_command`` (which command the drive
+applied over each step) and ``/fl_sim/ground_truth`` (evaluation only) in batches of
+``batch_period``, ``/clock`` (sim time t_k = k T, every ``clock_period``), latched
 ``/robot_description`` (the *nominal* URDF) and ``/fl_sim/plant_status``; takes
 ``/fl/torque_command``. Message stamps are sim time in both modes; the loop's messages are
 encoded and decoded by fl_learning.wire.
@@ -14,9 +16,12 @@ Modes:
   applied), so every state of a run is answered before the graph is stopped. Deterministic; a
   controller that does not answer within ``command_timeout`` (wall seconds) stops the plant with
   an error naming the topic and its publishers (exit status 1).
-* ``realtime``: one step per wall period. At tick k the plant publishes x_k, waits until
-  ``command_deadline`` into the period for the command answering it, and otherwise applies the
-  last one it has (counted as late). It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
+* ``realtime``: one step per wall period, the wall clock kept: a period that overran is made up
+  by the next steps starting at once (counted as deadline misses). At tick k the plant
+  publishes x_k, waits until ``command_deadline`` into the period for the command answering
+  it, and otherwise applies the newest one it has (counted as late); it takes its commands
+  newest first (a history of one). The nodes sharing its process are served inside its
+  schedule, between the ticks. It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
   gravity plus joint damping, saturated; fl_sim.safe_hold) instead, counts the step as held and
   says so, when it has had no command for ``command_timeout``, or when the newest one answers a
   state more than ``max_command_age`` old: a torque computed for where the arm was then is no
@@ -28,10 +33,10 @@ PlantStatus.steps_saturated, the log) — never silently. Invalid commands never
 
 import sys
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
-from fl_msgs.msg import AppliedCommand, GroundTruth, PlantStatus, TorqueCommand
+from fl_msgs.msg import AppliedCommandBatch, GroundTruthBatch, PlantStatus, TorqueCommand
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -44,6 +49,8 @@ from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_model import RobotModel
+from fl_learning.taps import create_publisher
+from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 from fl_sim.description import iiwa7_urdf
@@ -85,6 +92,11 @@ class PlantNode(Node):
                                      (0.001, 10.0))
         clock_period = declare(self, 'clock_period', 0.01, '/clock period [sim s] (node clocks '
                                'need no more; the loop runs on message stamps)', (0.0, 1.0))
+        batch_period = declare(self, 'batch_period', 0.01, 'sim seconds of steps per '
+                               f'{topics.APPLIED_COMMAND} and {topics.GROUND_TRUTH} message',
+                               (0.0, 1.0))
+        throttle_period = declare(self, 'throttle_period', 0.005, 'sim seconds between the states '
+                                  f'on {topics.JOINT_STATES_THROTTLE} (0: none)', (0.0, 10.0))
         config = self._plant_config(1.0 / rate)
         self.nominal_urdf = urdf or iiwa7_urdf()
         try:
@@ -94,18 +106,26 @@ class PlantNode(Node):
             raise ConfigurationError(str(error)) from error
         self.period_ns = round(1e9 / rate)
         self.clock_period_ns = max(self.period_ns, round(clock_period * 1e9))
+        self.batch_period_ns = max(self.period_ns, round(batch_period * 1e9))
+        self.throttle_period_ns = round(throttle_period * 1e9)
+        if self.throttle_period_ns and self.throttle_period_ns % self.period_ns:
+            raise ConfigurationError(f'throttle_period {throttle_period:g} s is not a whole number '
+                                     f'of periods of {rate:g} Hz')
         self.names = list(self.nominal.joint_names)
         self.wire = Wire(self.names)
 
-        self.state_pub = self.create_publisher(JointState, topics.JOINT_STATES, qos.LOOP)
-        self.applied_pub = self.create_publisher(AppliedCommand, topics.APPLIED_COMMAND, qos.LOOP)
-        self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, qos.LOOP)
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, qos.LOOP)
-        self.status_pub = self.create_publisher(PlantStatus, topics.PLANT_STATUS, qos.STATUS)
-        self.create_publisher(String, topics.ROBOT_DESCRIPTION, qos.LATCHED).publish(
+        self.state_pub = create_publisher(self, JointState, topics.JOINT_STATES, qos.LOOP)
+        self.throttle_pub = create_publisher(self, JointState, topics.JOINT_STATES_THROTTLE, qos.LOOP)
+        self.applied_pub = create_publisher(self, AppliedCommandBatch, topics.APPLIED_COMMAND,
+                                                 qos.LOOP)
+        self.truth_pub = create_publisher(self, GroundTruthBatch, topics.GROUND_TRUTH, qos.LOOP)
+        self.clock_pub = create_publisher(self, Clock, topics.CLOCK, qos.LOOP)
+        self.status_pub = create_publisher(self, PlantStatus, topics.PLANT_STATUS, qos.STATUS)
+        create_publisher(self, String, topics.ROBOT_DESCRIPTION, qos.LATCHED).publish(
             String(data=self.nominal_urdf))
-        self.command_sub = self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
-                                                    self._on_command, qos.LOOP, raw=True)
+        self.command_sub = self.create_subscription(
+            TorqueCommand, topics.TORQUE_COMMAND, self._on_command,
+            qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP, raw=True)
         self.create_service(Trigger, '~/start', self._on_start)
         self.watchdog = Watchdog(self.command_timeout)
 
@@ -113,6 +133,7 @@ class PlantNode(Node):
         self.commands: dict = {}        # stamp [ns] -> validated τ (lockstep: the answer to t_k)
         self.latest: Optional[tuple] = None   # realtime: (stamp, τ) of the newest valid command
         self.latest_wall = 0.0
+        self.effort = np.zeros(self.nominal.n)   # applied over the step before the current one
         self.hold_logged = -HOLD_LOG_PERIOD   # wall time of the last hold warning
         self.hold_said = False                # the last hold/resume line said holding
         self.started = False      # ~/start called (or autostart condition met)
@@ -120,6 +141,8 @@ class PlantNode(Node):
         self.status = PlantStatus(mode=self.mode)
         self.status_wall = time.monotonic()
         self.status_steps = 0
+        self.applied: list = []   # (Applied, fresh) of the steps since the last batch
+        self.truth: list = []     # the ground truth of those steps
         self.get_logger().info(
             f'plant ready: {self.nominal.n} joints, {self.mode}, {rate:g} Hz, integrator '
             f'{config.integrator} (≥{config.substeps} sub-steps), deviation {config.deviation:g}, '
@@ -241,30 +264,30 @@ class PlantNode(Node):
             self._step(tau, stamp, fresh=True)
             self.watchdog.waiting(self._missing_command)
 
-    def exclusive_loop(self):
-        """Realtime needs the process to itself (its wall-clock schedule); lockstep is reactive."""
+    def own_schedule(self):
+        """Realtime keeps a wall-clock schedule, inside which the process's other nodes are
+        served (fl_learning.node_runtime); lockstep is reactive."""
         return self._run_realtime if self.mode == 'realtime' else None
 
-    def _run_realtime(self) -> int:
-        self.loop = EventLoop(self)
-        while self.loop.ok() and not self._ready():
-            self.loop.spin_for(0.05)
-        if not self.loop.ok():
+    def _run_realtime(self, loop: EventLoop, between: Callable[[], None]) -> int:
+        while loop.ok() and not self._ready():
+            loop.spin_for(0.05)
+            between()
+        if not loop.ok():
             return 0
         self.stepping = True
         self.get_logger().info('stepping (realtime)')
         self.wall_start = time.monotonic()
-        self._publish_state()
         period = self.period_ns * 1e-9
         tick = time.monotonic()
-        while self.loop.ok() and not self._done():
+        while loop.ok() and not self._done():
             stamp = self.plant.k * self.period_ns
-            deadline = tick + self.command_deadline * period
-            self.loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
-                                 max(0.0, deadline - time.monotonic()))
+            self._publish_state()
+            deadline = max(tick, time.monotonic()) + self.command_deadline * period
+            loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
+                            deadline - time.monotonic())
             why = self._hold_reason(stamp)
-            holding = why is not None
-            if holding:
+            if why is not None:
                 q, qd = self.plant.measure()
                 tau = hold_torque(self.nominal, q, qd, self.hold_damping)
                 command_stamp, fresh = None, False
@@ -274,17 +297,18 @@ class PlantNode(Node):
                 fresh = command_stamp == stamp
                 self.status.commands_late += not fresh
             self._log_hold(why)
-            self.status.holding = holding
+            self.status.holding = why is not None
             self._step(tau, command_stamp, fresh)
             tick += period
-            now = time.monotonic()
-            if now > tick:
+            if time.monotonic() > tick:   # the period overran: the next step starts at once
                 self.status.deadline_misses += 1
-                tick = max(tick, now - period)  # catch up at most one period; never burst
-            self.loop.spin_until(lambda: time.monotonic() >= tick, max(0.0, tick - time.monotonic()))
-        if self.loop.ok():
+                continue
+            between()
+            loop.spin_until(lambda: time.monotonic() >= tick, tick - time.monotonic())
+        if loop.ok():
+            self._publish_state()
             self._finish()
-            self.loop.spin_until(lambda: False, None)  # stay up until shut down
+            loop.spin_until(lambda: False, None)  # stay up until shut down
         return 0
 
     def _log_hold(self, why: Optional[str]) -> None:
@@ -314,6 +338,8 @@ class PlantNode(Node):
         return None
 
     def _step(self, tau: np.ndarray, command_stamp: Optional[int], fresh: bool) -> None:
+        """Apply ``tau`` over the current step; lockstep publishes the next state at once,
+        realtime at its tick."""
         result = self.plant.step(tau)
         if result.saturated.any():
             self.status.steps_saturated += 1
@@ -322,30 +348,47 @@ class PlantNode(Node):
                 self.get_logger().warning(f'torque saturated at t = {result.t:.3f} s on {joints} '
                                           f'({self.status.steps_saturated} steps so far)')
         self.status.steps += 1
-        self._publish_state(result.tau_applied)
+        self.effort = result.tau_applied
         self._publish_step(result, command_stamp, fresh)
+        if self.mode == 'lockstep':
+            self._publish_state()
         if self.plant.k * self.period_ns % round(self.status_period * 1e9) == 0 and not self._done():
             self._publish_status()   # the last one comes from _finish
 
     # -- output -----------------------------------------------------------------------------
 
-    def _publish_state(self, effort: Optional[np.ndarray] = None) -> None:
+    def _publish_state(self) -> None:
+        """x_k on /joint_states (its effort: the torque applied over the step before, zero at
+        k = 0), and where due the throttled state, the batch of the steps before and /clock."""
         stamp = self.plant.k * self.period_ns
         q, qd = self.plant.measure()
-        self.state_pub.publish(self.wire.encode_state(stamp, q, qd, np.zeros(len(q)) if effort is None
-                                                      else effort))
+        state = self.wire.encode_state(stamp, q, qd, self.effort)
+        self.state_pub.publish(state)
+        if self.throttle_period_ns and (stamp % self.throttle_period_ns == 0 or self._done()):
+            self.throttle_pub.publish(state)   # and the last state: the reference's last demands
+        if stamp % self.batch_period_ns == 0:
+            self._publish_batch(stamp - self.period_ns)
         if stamp % self.clock_period_ns == 0:
             self.clock_pub.publish(Clock(clock=time_msg(stamp)))
 
     def _publish_step(self, result: StepResult, command_stamp: Optional[int], fresh: bool) -> None:
+        """Keep what step k applied and its ground truth for the next batch."""
         stamp = result.k * self.period_ns
-        self.applied_pub.publish(self.wire.encode_applied(stamp, command_stamp, fresh,
-                                                          bool(result.saturated.any())))
-        self.truth_pub.publish(self.wire.encode_ground_truth(
-            header__stamp=stamp, qdd_mean=result.qdd_mean, qdd_start=result.qdd_start,
-            mismatch_torque=result.mismatch_torque, position=result.position,
-            velocity=result.velocity, effort=result.tau_applied,
-            friction_torque=result.friction_torque, payload_attached=result.payload_attached))
+        self.applied.append((Applied(stamp, command_stamp, bool(result.saturated.any())), fresh))
+        self.truth.append({
+            'header.stamp': stamp, 'qdd_mean': result.qdd_mean, 'qdd_start': result.qdd_start,
+            'mismatch_torque': result.mismatch_torque, 'position': result.position,
+            'velocity': result.velocity, 'effort': result.tau_applied,
+            'friction_torque': result.friction_torque, 'payload_attached': result.payload_attached})
+
+    def _publish_batch(self, stamp: int) -> None:
+        """The applied commands and ground truth of the steps since the last batch, the newest
+        at ``stamp``; after the state that ends them, so a transition's parts are all out."""
+        if self.applied:
+            steps, fresh = zip(*self.applied)
+            self.applied_pub.publish(self.wire.encode_applied(stamp, steps, fresh))
+            self.truth_pub.publish(self.wire.encode_ground_truth(stamp, self.truth))
+            self.applied, self.truth = [], []
 
     def _publish_status(self) -> None:
         now = time.monotonic()
@@ -357,6 +400,7 @@ class PlantNode(Node):
         self.status_pub.publish(self.status)
 
     def _finish(self) -> None:
+        self._publish_batch((self.plant.k - 1) * self.period_ns)
         self.status.finished = True
         self._publish_status()
         wall = time.monotonic() - self.wall_start

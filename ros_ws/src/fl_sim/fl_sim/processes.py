@@ -10,7 +10,7 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Collection, Dict, List, Optional, Sequence
 
 from ament_index_python.packages import get_package_prefix
 
@@ -57,13 +57,18 @@ def _parameter_literal(value: object) -> str:
 
 @dataclass
 class NodeProcess:
-    """One node executable running as its own process, its output captured in ``log_path``."""
+    """One node executable running as its own process, its output captured in ``log_path``;
+    on the CPUs ``cpus`` and, where the system permits, at the real-time priority ``priority``
+    (SCHED_FIFO, 1-99) if given, as ``taskset`` and ``chrt`` would start it: every thread it
+    makes inherits both. Whether the priority took: :meth:`realtime`."""
 
     package: str
     executable: str
     log_path: Path
     arguments: List[str] = field(default_factory=list)
     env: Optional[Dict[str, str]] = None
+    cpus: Optional[Collection[int]] = None
+    priority: Optional[int] = None
     popen: Optional[subprocess.Popen] = None
 
     @property
@@ -76,9 +81,26 @@ class NodeProcess:
         log = open(self.log_path, 'wb')
         self.popen = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, env=self.env,
-                                      start_new_session=True)
+                                      start_new_session=True, preexec_fn=self._schedule)
         log.close()
         return self
+
+    def _schedule(self) -> None:
+        """In the child, before it runs the executable: only system calls (no locks taken)."""
+        if self.cpus is not None:
+            os.sched_setaffinity(0, self.cpus)
+        if self.priority is not None:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            except OSError:   # not permitted here: the default policy (realtime() says so)
+                pass
+
+    def realtime(self) -> bool:
+        """The process runs at a real-time priority (it was asked for one and got it)."""
+        try:
+            return self.alive() and os.sched_getscheduler(self.popen.pid) == os.SCHED_FIFO
+        except OSError:
+            return False
 
     def alive(self) -> bool:
         return self.popen is not None and self.popen.poll() is None

@@ -3,7 +3,9 @@
 Every per-step quantity lives on the plant's step grid t_k = t_0 + k T (k = 0 … K−1, t_0 and T
 from the /joint_states header stamps): a 1 kHz message with stamp t_k fills row k, a step without
 one is NaN. The plant steps k = 0 … N−1 carry ground truth; /joint_states, /fl/reference and
-/fl/torque_command also have the final state k = N.
+/fl/torque_command also have the final state k = N. The topics that travel in batches
+(:data:`BATCHES`: ground truth, applied commands, learning samples) are read element by element,
+each element a message of its own on the grid.
 """
 
 from dataclasses import dataclass
@@ -13,15 +15,18 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from fl_learning.robot_model import RobotModel
-from fl_learning.topics import (ACCELERATION_COMMAND, APPLIED_COMMAND, DATASET_STATUS,
-                                GROUND_TRUTH, JOINT_STATES, LEARNER_STATUS, PLANT_STATUS,
-                                REFERENCE, ROBOT_DESCRIPTION, SAMPLES, TORQUE_COMMAND)
+from fl_learning.topics import (ACCELERATION_COMMAND, APPLIED_COMMAND, CONTROLLER_STATUS,
+                                DATASET_STATUS, GROUND_TRUTH, JOINT_STATES, LEARNER_STATUS,
+                                PLANT_STATUS, REFERENCE, ROBOT_DESCRIPTION, SAMPLES,
+                                TORQUE_COMMAND)
 from fl_sim.bag import (BagError, BagInfo, PathLike, TimedMessage, read_info,
                         read_topics)
 
 REQUIRED_TOPICS = (JOINT_STATES, REFERENCE, TORQUE_COMMAND, GROUND_TRUTH, ROBOT_DESCRIPTION)
 OPTIONAL_TOPICS = (SAMPLES, APPLIED_COMMAND, ACCELERATION_COMMAND, LEARNER_STATUS, PLANT_STATUS,
-                   DATASET_STATUS)
+                   DATASET_STATUS, CONTROLLER_STATUS)
+#: Batch topic -> the field holding its per-step elements (each a message with a header).
+BATCHES = {GROUND_TRUTH: 'steps', APPLIED_COMMAND: 'steps', SAMPLES: 'samples'}
 STEP_TOPICS = (JOINT_STATES, REFERENCE, TORQUE_COMMAND, GROUND_TRUTH, SAMPLES, APPLIED_COMMAND)
 
 
@@ -66,6 +71,7 @@ class Run:
     tip_reference: np.ndarray     # (K, 3) FK(q_d) of the nominal model [m]
     tip_true: np.ndarray          # (K, 3) FK(q_true) of the nominal model [m]
     learner: Mapping[str, np.ndarray]  # /fl/learner_status series: 't' [s] and fields
+    controller: Mapping[str, np.ndarray]  # /fl/controller_status series: 't' [s] and fields
     mpc: Mapping[str, np.ndarray]      # /fl/acceleration_command series: 't' [s] and fields
     plant: Mapping[str, np.ndarray]    # /fl_sim/plant_status series: 't' [s] and fields
     final_status: Mapping[str, Mapping[str, object]]  # topic -> fields of its last status message
@@ -76,15 +82,19 @@ class Run:
     wall_span: float              # log-time span of /joint_states [s, wall clock]
 
 
+_CONTROLLER_SERIES = ('predict_time_us', 'predict_time_us_p99', 'model_version')
 _LEARNER_SERIES = ('samples_received', 'active_set_size', 'predict_time_us', 'update_time_us',
                    'predict_time_us_p99', 'update_time_us_p99')
 _MPC_SERIES = ('solve_time_us', 'status', 'iterations')
 _PLANT_SERIES = ('real_time_factor',)
 _FINAL_FIELDS = {
-    LEARNER_STATUS: ('model', 'learning_enabled', 'compensation_enabled', 'samples_received',
-                     'samples_rejected', 'samples_absorbed', 'active_set_size',
-                     'active_set_capacity', 'hyperparameter_fits', 'inputs_rejected',
-                     'last_rejection', 'residual_rms', 'target_rms'),
+    LEARNER_STATUS: ('model', 'learning_enabled', 'samples_received', 'samples_rejected',
+                     'samples_absorbed', 'active_set_size', 'active_set_capacity',
+                     'hyperparameter_fits', 'inputs_rejected', 'last_rejection', 'residual_rms',
+                     'target_rms', 'model_version'),
+    CONTROLLER_STATUS: ('mode', 'compensation_enabled', 'commands_published', 'model_version',
+                        'model_versions_received', 'model_points', 'inputs_rejected',
+                        'last_rejection'),
     PLANT_STATUS: ('mode', 'steps', 'commands_received', 'commands_rejected', 'commands_late',
                    'steps_held', 'steps_saturated', 'deadline_misses', 'real_time_factor',
                    'holding', 'finished'),
@@ -212,6 +222,10 @@ def _read(path: Path) -> Tuple[BagInfo, Dict[str, List[TimedMessage]]]:
             raise BagError(f'{path}: not a recording of the graph: no topic {", ".join(missing)}')
         present = [topic for topic in OPTIONAL_TOPICS if topic in info.topics]
         topics = read_topics(path, REQUIRED_TOPICS + tuple(present))
+        for topic, field in BATCHES.items():
+            topics[topic] = [(log_time, publish_time, element)
+                             for log_time, publish_time, batch in topics.get(topic, [])
+                             for element in getattr(batch, field)]
         return info, {topic: topics.get(topic, []) for topic in REQUIRED_TOPICS + OPTIONAL_TOPICS}
     except OSError as error:
         raise BagError(f'{path}: cannot read: {error}') from error
@@ -269,6 +283,7 @@ def load_run(path: PathLike) -> Run:
         tip_frame=model.tip_frame, tip_reference=_tip_positions(model, reference),
         tip_true=_tip_positions(model, truth['position']),
         learner=_series(topics[LEARNER_STATUS], _LEARNER_SERIES),
+        controller=_series(topics[CONTROLLER_STATUS], _CONTROLLER_SERIES),
         mpc=_series(topics[ACCELERATION_COMMAND], _MPC_SERIES),
         plant=_series(topics[PLANT_STATUS], _PLANT_SERIES),
         final_status={topic: _final(topics[topic], fields)

@@ -6,6 +6,13 @@ transient-local where all of them are, so latched topics such as /robot_descript
 deep history (``queue_depth``) so bursts wait in the middleware instead of being dropped. The file
 layout is :mod:`fl_sim.bag`.
 
+A topic whose publishers are all in the recorder's own process (a container with the 1 kHz
+loop's nodes) is recorded inside its publishers instead, as rosbag2 records high-rate topics
+(fl_learning.taps): each publish hands its bytes to the recorder directly, with no reader, no
+delivery and no callback. Should a publisher in another process appear on such a topic, the
+topic is recorded through a subscription from then on (a few messages around the switch may be
+recorded twice; the log says so).
+
 Drops are counted per topic from the publishers' sequence numbers (a gap between consecutive
 numbers is a lost message; counted while a topic has one publisher) and from the middleware's
 message-lost event, logged at the end and stored in the bag's ``fl_sim.recorder`` metadata record.
@@ -21,12 +28,12 @@ After SIGKILL every chunk closed so far is readable (chunks close at ``chunk_siz
 import inspect
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
-from fl_learning import stop_request
+from fl_learning import stop_request, taps
 from fl_learning.event_loop import drain
 from fl_learning.node_runtime import ConfigurationError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -38,6 +45,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.task import Future
@@ -172,9 +180,12 @@ class _Recorded:
 
     channel_id: int
     stats: TopicStatistics
+    message_type: type
+    qos: QoSProfile
     single_publisher: bool = True
     last_sequence: Optional[int] = None
     subscription: Optional[Subscription] = None
+    tapped: List[Tuple[taps.TappedPublisher, taps.Tap]] = field(default_factory=list)
 
 
 # rclpy passes message info to callbacks whose signature takes two arguments.
@@ -231,7 +242,10 @@ class RecorderNode(Node):
             if publishers:
                 self._record(topic, types[0], publishers)
         for topic, recorded in self.recorded.items():
-            recorded.single_publisher = self.count_publishers(topic) == 1
+            count = self.count_publishers(topic)
+            recorded.single_publisher = count == 1
+            if recorded.tapped and count > len(recorded.tapped):
+                self._subscribe_instead(topic, recorded)
 
     def stop_discovery(self) -> None:
         self.destroy_timer(self._discovery)
@@ -251,15 +265,54 @@ class RecorderNode(Node):
         for warning in warnings:
             self.get_logger().warning(f'{topic}: {warning}')
         channel_id = self.bag.add_topic(topic, type_name, offers, _type_hash(publishers[0]))
-        recorded = _Recorded(channel_id, TopicStatistics())
+        recorded = _Recorded(channel_id, TopicStatistics(), message_type, qos)
         self.recorded[topic] = recorded
-        events = SubscriptionEventCallbacks(message_lost=lambda event: self._lost(recorded, event))
-        recorded.subscription = self.create_subscription(
-            message_type, topic, self._message_callback(recorded), qos, raw=True,
-            event_callbacks=events)
+        local = taps.local_publishers(topic)
+        if len(local) == len(publishers):
+            for publisher in local:
+                tap = self._tap(recorded)
+                publisher.add_tap(tap)
+                recorded.tapped.append((publisher, tap))
+            self.get_logger().info(f'recording {topic} [{type_name}] inside its '
+                                   f'{len(local)} publisher(s) in this process')
+            return
+        self._subscribe(topic, recorded)
         self.get_logger().info(
             f'recording {topic} [{type_name}] {qos.reliability.short_key}, '
             f'{qos.durability.short_key}, {len(publishers)} publisher(s)')
+
+    def _subscribe(self, topic: str, recorded: _Recorded) -> None:
+        events = SubscriptionEventCallbacks(message_lost=lambda event: self._lost(recorded, event))
+        recorded.subscription = self.create_subscription(
+            recorded.message_type, topic, self._message_callback(recorded), recorded.qos,
+            raw=True, event_callbacks=events)
+
+    def _subscribe_instead(self, topic: str, recorded: _Recorded) -> None:
+        """A tapped topic has a publisher in another process: a subscription takes over."""
+        self._subscribe(topic, recorded)
+        for publisher, tap in recorded.tapped:
+            publisher.remove_tap(tap)
+        recorded.tapped = []
+        self.get_logger().warning(f'{topic} has a publisher in another process: recorded through '
+                                  'a subscription from now on (a few messages around the switch '
+                                  'may be in the bag twice)')
+
+    def _tap(self, recorded: _Recorded) -> taps.Tap:
+        """Write each message a local publisher publishes (serialized if it is an object). It
+        runs in the publisher's callback: a failure to write is logged, never raised there."""
+        write, stats, channel_id = self.bag.write, recorded.stats, recorded.channel_id
+
+        def on_publish(message) -> None:
+            data = message if isinstance(message, bytes) else serialize_message(message)
+            stats.received += 1
+            try:
+                write(channel_id, time.time_ns(), data, sequence=stats.received & 0xFFFFFFFF)
+            except Exception as error:   # a full disk must not stop the publishing node
+                stats.message_lost += 1
+                if stats.message_lost == 1:
+                    self.get_logger().error(f'cannot write to {self.config.output}: {error!r}')
+
+        return on_publish
 
     @staticmethod
     def _lost(recorded: _Recorded, event) -> None:
@@ -292,6 +345,10 @@ class RecorderNode(Node):
         if self._finished:
             return
         self._finished = True
+        for recorded in self.recorded.values():
+            for publisher, tap in recorded.tapped:
+                publisher.remove_tap(tap)
+            recorded.tapped = []
         late = self.take_remaining() if self.context.ok() else 0
         stats = {topic: recorded.stats for topic, recorded in self.recorded.items()}
         self.bag.add_metadata(RECORDER_STATISTICS, statistics_metadata(stats, {
@@ -317,6 +374,8 @@ class RecorderNode(Node):
         taken = 0
         for recorded in self.recorded.values():
             subscription = recorded.subscription
+            if subscription is None:   # recorded inside its publishers
+                continue
             on_message = subscription.callback
             with subscription.handle:
                 while (message := subscription.handle.take_message(subscription.msg_type,

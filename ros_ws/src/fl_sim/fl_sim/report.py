@@ -189,13 +189,14 @@ def learning_table(results: Dict[str, dict]) -> str:
     rows = []
     for name, m in results.items():
         c, learner, gramian = m['compensation'], m['learner'], m['gramian']
-        rows.append([
-            name, f"{100 * c['whole']['relative_error']:.1f}", f"{100 * c['last']['relative_error']:.1f}",
+        gp = ['–'] * 5 if learner is None else [   # nominal FL: no learner
             f"{learner['active_set_size']}/{learner['active_set_capacity']}",
             learner['hyperparameter_fits'], learner['samples_absorbed'],
-            f"{learner['predict_time_us']['p50']:.0f}", f"{learner['update_time_us']['p50']:.0f}",
-            f"{max(gramian['vs_mean']['rms_rad_s2']):.2g}", f"{max(gramian['vs_start']['rms_rad_s2']):.2g}",
-            f"{m['fl']['last']['rms_all_rad_s2']:.3g}"])
+            f"{learner['predict_time_us']['p50']:.0f}", f"{learner['update_time_us']['p50']:.0f}"]
+        rows.append([
+            name, f"{100 * c['whole']['relative_error']:.1f}", f"{100 * c['last']['relative_error']:.1f}",
+            *gp, f"{max(gramian['vs_mean']['rms_rad_s2']):.2g}",
+            f"{max(gramian['vs_start']['rms_rad_s2']):.2g}", f"{m['fl']['last']['rms_all_rad_s2']:.3g}"])
     return _table(['scenario', 'f error whole [%]', 'f error last [%]', 'active set', 'fits',
                    'samples learned', 'predict p50 [µs]', 'update p50 [µs]',
                    'Gramian vs mean q̈ [rad/s²]', 'Gramian vs q̈(t_k) [rad/s²]',

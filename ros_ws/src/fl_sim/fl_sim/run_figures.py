@@ -133,13 +133,14 @@ def _plot_compensation(run: Run, metrics: dict, events: Mapping[str, float]
     axes[-2, 0].step(learner['t'], learner['active_set_size'], where='post',
                      label='active set size')
     _decorate(axes[-2, 0], 'GP active set (learner status)', 'points', events)
-    for color, (name, label) in enumerate((('predict_time', 'predict'), ('update_time', 'update'))):
+    for color, (series, name, label) in enumerate(((run.controller, 'predict_time', 'predict'),
+                                                   (learner, 'update_time', 'update'))):
         for suffix, style in (('', '-'), ('_p99', ':')):
-            axes[-1, 0].step(learner['t'], learner[f'{name}_us{suffix}'], style, where='post',
+            axes[-1, 0].step(series['t'], series[f'{name}_us{suffix}'], style, where='post',
                              color=f'C{color}',
                              label=f'{label}, {"last" if not suffix else "p99 of the period"}')
-    _decorate(axes[-1, 0], 'GP cost per call, all joints (learner status)', '[µs]', events,
-              log=bool((learner['update_time_us_p99'] > 0).any()))
+    _decorate(axes[-1, 0], 'GP cost per call, all joints (controller and learner status)', '[µs]',
+              events, log=bool((learner['update_time_us_p99'] > 0).any()))
     return figure, 'learned compensation against the true model mismatch'
 
 

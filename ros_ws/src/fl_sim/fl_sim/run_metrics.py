@@ -182,16 +182,20 @@ def _spread(values: np.ndarray, percentiles: Sequence[float] = (50, 99)) -> Dict
 
 
 def _learner(run: Run) -> Optional[dict]:
-    """The learner's last status, and its predict / update times [µs] over the statuses sent
-    after it received its first sample (median = p50, max; the p99 fields: their max)."""
+    """The learner's last status, and its update times [µs] and the controller's predict times
+    over the statuses sent after it received its first sample (median = p50, max; the p99
+    fields: their max); None without a learner."""
     final = run.final_status[LEARNER_STATUS]
     if final is None:
         return None
     learning = run.learner['samples_received'] > 0
-    return {**final, **{name: _spread(run.learner[name][learning], (50,)) for name in
-                        ('predict_time_us', 'update_time_us')},
-            **{f'{name}_max': _max_abs(run.learner[name][learning]) for name in
-               ('predict_time_us_p99', 'update_time_us_p99')}}
+    controller = run.controller
+    learnt = controller['model_version'] > 0   # the controller has a learnt version
+    return {**final,
+            'predict_time_us': _spread(controller['predict_time_us'][learnt], (50,)),
+            'update_time_us': _spread(run.learner['update_time_us'][learning], (50,)),
+            'predict_time_us_p99_max': _max_abs(controller['predict_time_us_p99'][learnt]),
+            'update_time_us_p99_max': _max_abs(run.learner['update_time_us_p99'][learning])}
 
 
 def _mpc(run: Run) -> dict:

@@ -33,7 +33,7 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_sim.composition import Composition, on_task, run_in_process
 from fl_sim.encoder import EncoderNoise
 from fl_sim.oracle import OracleCompensation

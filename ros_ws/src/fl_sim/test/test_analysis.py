@@ -6,8 +6,9 @@ import json
 
 import numpy as np
 import pytest
-from fl_msgs.msg import (AccelerationCommand, DatasetStatus, GroundTruth, LearnerStatus,
-                         LearningSample, PlantStatus, TorqueCommand)
+from fl_msgs.msg import (AccelerationCommand, ControllerStatus, DatasetStatus, GroundTruth,
+                         GroundTruthBatch, LearnerStatus, LearningSample, LearningSampleBatch,
+                         PlantStatus, TorqueCommand)
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -37,6 +38,7 @@ FL_ERROR = 0.1 * np.arange(1, 8)         # q̈_d − q̈_mean [rad/s²] in the f
 FL_DECAY = (1.0, 0.5, 0.25)              # ... times this in seconds 1, 2, 3
 COMPENSATION_ERROR = (0.8, 0.4, 0.1)     # f = (1 − r) m in seconds 1, 2, 3
 UNUSABLE = 'torque saturated'            # every sample with k % 10 == 3
+BATCH = 10                               # ground truth and samples per batch message
 
 
 def stamped(message, k: int):
@@ -100,10 +102,12 @@ def messages(k: int, steps: int, attach: int):
     if k % 100 == 0:
         yield '/fl/learner_status', stamped(LearnerStatus(
             samples_received=k, active_set_size=k // 100, active_set_capacity=50,
-            hyperparameter_fits=int(k >= 2000), model='sparse', predict_time_us=100 + k / 100,
-            update_time_us=2 * (100 + k / 100), predict_time_us_p99=200 + k / 100,
+            hyperparameter_fits=int(k >= 2000), model='sparse', update_time_us=2 * (100 + k / 100),
             update_time_us_p99=300 + k / 100, name=JOINTS,
             **lists(residual_rms=np.full(7, 0.25), target_rms=np.full(7, 2.0))), k)
+        yield '/fl/controller_status', stamped(ControllerStatus(
+            mode='lockstep', compensation_enabled=True, model_version=k // 50,
+            predict_time_us=100 + k / 100, predict_time_us_p99=200 + k / 100), k)
     if k % 100 == 0 and k > 0:
         yield '/fl_sim/plant_status', stamped(PlantStatus(
             mode='lockstep', steps=k, commands_received=k, steps_saturated=7,
@@ -117,27 +121,42 @@ def messages(k: int, steps: int, attach: int):
 TYPES = {'/joint_states': 'sensor_msgs/msg/JointState',
          '/fl/reference': 'sensor_msgs/msg/JointState',
          '/fl/torque_command': 'fl_msgs/msg/TorqueCommand',
-         '/fl_sim/ground_truth': 'fl_msgs/msg/GroundTruth',
-         '/fl/samples': 'fl_msgs/msg/LearningSample',
+         '/fl_sim/ground_truth': 'fl_msgs/msg/GroundTruthBatch',
+         '/fl/samples': 'fl_msgs/msg/LearningSampleBatch',
          '/fl/acceleration_command': 'fl_msgs/msg/AccelerationCommand',
          '/fl/learner_status': 'fl_msgs/msg/LearnerStatus',
+         '/fl/controller_status': 'fl_msgs/msg/ControllerStatus',
          '/fl_sim/plant_status': 'fl_msgs/msg/PlantStatus',
          '/fl/dataset_status': 'fl_msgs/msg/DatasetStatus',
          '/robot_description': 'std_msgs/msg/String'}
 
 
+# Topics that travel in batches of BATCH steps: their batch type and its sequence field.
+BATCHES = {'/fl_sim/ground_truth': (GroundTruthBatch, 'steps'),
+           '/fl/samples': (LearningSampleBatch, 'samples')}
+
+
 def write_run(path, steps: int = STEPS, attach: int = ATTACH, finish: bool = True):
     """The synthetic run: steps k = 0 … steps (the last without ground truth), log time
-    WALL_START + 2 t_k; recorder statistics with 2 drops on /fl/samples if ``finish``, else a
-    bag cut short like after SIGKILL."""
+    WALL_START + 2 t_k, the batch topics every BATCH steps and at the end; recorder statistics
+    with 2 drops on /fl/samples if ``finish``, else a bag cut short like after SIGKILL."""
     bag = BagWriter(path, chunk_size=1 << 16)
     channels = {topic: bag.add_topic(topic, type_name) for topic, type_name in TYPES.items()}
     bag.write(channels['/robot_description'], WALL_START, serialize_message(
         String(data=iiwa7_urdf())))
+    pending = {topic: [] for topic in BATCHES}
     for k in range(steps + 1):
+        log_time = WALL_START + 2 * k * 1_000_000
         for offset, (topic, message) in enumerate(messages(k, steps, attach)):
-            bag.write(channels[topic], WALL_START + 2 * k * 1_000_000 + offset,
-                      serialize_message(message))
+            if topic in BATCHES:
+                pending[topic].append(message)
+                continue
+            bag.write(channels[topic], log_time + offset, serialize_message(message))
+        for topic, (batch_type, field) in BATCHES.items():
+            if pending[topic] and (k % BATCH == BATCH - 1 or k == steps):
+                batch = batch_type(header=pending[topic][-1].header, **{field: pending[topic]})
+                bag.write(channels[topic], log_time + 100, serialize_message(batch))
+                pending[topic] = []
     if not finish:
         bag.flush()
         return path

@@ -37,7 +37,7 @@ def test_held_out_rmse_is_within_ten_percent_of_the_target_after_ten_seconds():
     task = PdTracking(SinusoidalReference.paper_task())
     q0, qd0, _ = task.reference.sample(0.0)
     plant = Plant(nominal, PlantConfig(initial_q=q0, initial_qd=qd0))
-    log = run_closed_loop(plant, CompensatedFL(nominal, None), task, int(SECONDS / plant.config.period))
+    log = run_closed_loop(plant, CompensatedFL(nominal), None, task, int(SECONDS / plant.config.period))
     inputs = np.hstack([log.q_measured, log.qd_measured, log.qdd_gramian])
     targets = log.target
     limits = nominal.limits

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.oracle import OracleCompensation
 

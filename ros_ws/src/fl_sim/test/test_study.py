@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fl_learning.controller import LearningSettings
+from fl_learning.settings import LearningSettings
 from fl_sim.encoder import EncoderNoise
 from fl_sim.experiment import EXACT_CAPACITY, exact_stride
 from fl_sim.payload import FLANGE_COM, Payload
