@@ -1,15 +1,18 @@
 """Writing a rosbag2-compatible MCAP file (:class:`BagWriter`), readable up to the last closed
-chunk if the process is killed."""
+chunk if the process is killed. Messages go into the open chunk through :mod:`.chunk_buffer`
+(about a microsecond each, inside the publishing node's thread); mcap's ``Writer`` does the
+rest."""
 
 import os
-from dataclasses import dataclass
+import struct
 from pathlib import Path
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, Mapping, Optional, Sequence, Set, Tuple
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from fl_learning.cdr import leading_stamp_ns
 
+from . import chunk_buffer
 from .conventions import MESSAGE_ENCODING, PROFILE, PathLike
 from .definitions import DefinitionNotFound, has_leading_stamp, message_definition
 from .qos import OfferedQos, qos_profiles_to_yaml
@@ -17,6 +20,23 @@ from .qos import OfferedQos, qos_profiles_to_yaml
 LIBRARY = f'fl_sim.bag/0.1.0 {LIBRARY_IDENTIFIER}'
 COMPRESSIONS = {'none': CompressionType.NONE, 'lz4': CompressionType.LZ4,
                 'zstd': CompressionType.ZSTD}
+
+# Encapsulation header and leading builtin_interfaces/Time of a little-endian CDR message; the
+# encapsulation id 0x0001 is big endian, so read little endian it is 0x0100.
+_CDR_LE_STAMP = struct.Struct('<H2xiI')
+_CDR_LE = 0x0100
+
+
+def _leading_stamp_ns(data: bytes) -> Optional[int]:
+    """:func:`leading_stamp_ns`, in one unpack for little-endian CDR (what the middleware
+    writes on a little-endian machine), by the general function for anything else."""
+    try:
+        encapsulation, sec, nanosec = _CDR_LE_STAMP.unpack_from(data)
+    except struct.error:   # shorter than a stamp
+        return None
+    if encapsulation == _CDR_LE and sec >= 0 and nanosec < 1_000_000_000:
+        return sec * 1_000_000_000 + nanosec
+    return leading_stamp_ns(data)
 
 
 class _UnbufferedFile:
@@ -44,12 +64,6 @@ class _UnbufferedFile:
         os.close(self._fd)
 
 
-@dataclass
-class _WriterTopic:
-    channel_id: int
-    stamped: bool
-
-
 class BagWriter:
     """Writes a rosbag2-compatible MCAP file. Never overwrites: the path must not exist.
 
@@ -69,11 +83,12 @@ class BagWriter:
         self._file = _UnbufferedFile(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size,
                               compression=COMPRESSIONS[compression])
+        self._add_message = chunk_buffer.install(self._writer).add_message
         self._writer.start(profile=PROFILE, library=library)
         self._definition = definition
         self._schemas: Dict[str, Tuple[int, bool]] = {}  # type -> (schema id, stamped)
-        self._topics: Dict[str, _WriterTopic] = {}
-        self._channels: List[_WriterTopic] = []
+        self._topics: Dict[str, int] = {}  # topic -> channel id
+        self._stamped: Set[int] = set()    # channel ids whose type starts with a stamp
         self._closed = False
 
     def add_topic(self, topic: str, type_name: str, offered_qos: Sequence[OfferedQos] = (),
@@ -93,22 +108,25 @@ class BagWriter:
             topic, MESSAGE_ENCODING, schema_id,
             {'offered_qos_profiles': qos_profiles_to_yaml(offered_qos),
              'topic_type_hash': type_hash})
-        entry = _WriterTopic(channel_id, stamped)
-        self._topics[topic] = entry
-        self._channels.append(entry)
+        self._topics[topic] = channel_id
+        if stamped:
+            self._stamped.add(channel_id)
         return channel_id
 
     def write(self, channel_id: int, log_time_ns: int, data: bytes,
               publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
-        """Append one CDR message. ``publish_time_ns`` None: the message's leading stamp where
-        its type has one (see :func:`has_leading_stamp`), else ``log_time_ns``."""
+        """Append one CDR message to the open chunk. ``publish_time_ns`` None: the message's
+        leading stamp where its type has one (see :func:`has_leading_stamp`), else
+        ``log_time_ns``. Raises ValueError for a channel not in the bag; a message that does not
+        fit its fields (``struct.error``, ``TypeError``) is not written and leaves the bag intact.
+        """
         if publish_time_ns is None:
             publish_time_ns = log_time_ns
-            if self._channels[channel_id - 1].stamped:
-                stamp = leading_stamp_ns(data)
+            if channel_id in self._stamped:
+                stamp = _leading_stamp_ns(data)
                 if stamp is not None:
                     publish_time_ns = stamp
-        self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
+        self._add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the operating system."""
