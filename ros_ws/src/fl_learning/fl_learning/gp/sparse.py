@@ -64,17 +64,35 @@ information there decays by 1 / (1 + δ) per sample, a time constant of 1/δ sam
 S stays between 0 and the prior: bounded, no wind-up.
 
 Numerics, all at deterministic moments: P is rebuilt from a Cholesky factorisation of K + D
-every ``refactor_interval`` active-set changes (adds and removals), which also symmetrises C.
-Variances are clipped to [0, σ_f²]; s ≥ σ_n² > 0.
+every ``refactor_interval`` active-set changes (adds and removals). Variances are clipped to
+[0, σ_f²]; s ≥ σ_n² > 0.
 
-Cost: an update is a handful of passes over fixed-size arrays, but as NumPy calls it took ~60
-of them, whose overhead cost more than the arithmetic (p50 ~330 µs at M = 100). The update is
-therefore one function compiled by numba (:func:`_absorb` and its parts, cached on disk): the
-rank-one changes of P (add, remove) and of C (Kalman step, remove) are collected and applied
-at the end in one pass over each matrix; the removal reads the columns it needs through the
-pending changes. The compiled part allocates nothing. The mean prediction, with its check of
-x, is one compiled call too (:meth:`SquaredExponentialARD.weighted_sum`); a prediction with
-the variance takes its mean from it, so both give the same mean to the last bit.
+Cost: as NumPy calls an update took ~60 passes over fixed-size arrays, whose overhead cost more
+than the arithmetic (p50 ~330 µs at M = 100), so the update is one function compiled by numba
+(:func:`_absorb` and its parts, cached on disk), which allocates nothing. At the learner's size
+it is then bound by memory traffic: P and C of n = 7 joints at M = 300 are 10 MB as full
+matrices, beyond the L2 cache and, with the other processes running, not kept in L3 between
+samples; products and rank-one changes in separate passes moved ~20-30 MB per update. Two
+choices bring that to one read of P and one read and write of C (P is written too when the
+active set changes), ~7.5 MB:
+
+* Symmetric storage. Every change of P and C above is a sum of symmetric rank-one terms, so
+  only their upper triangles are stored, packed by rows: A_ic (i <= c) at
+  i m - i (i - 1) / 2 + (c - i), m = M + 1 slots. A product reads each stored entry once::
+
+      (A k)_i += A_ii k_i + Σ_{c>i} A_ic k_c,      (A k)_c += A_ic k_i   (c > i)
+
+* Deferred changes. The rank-one changes of an update (P: the add's border, the removal; C:
+  the Kalman step, the removal's pair) and the zeroing of a freed slot's row and column are
+  kept pending; the next update applies them to one joint's triangle at a time and forms
+  that triangle's product right after, while it is in the L2 cache (:func:`_sweep`). The
+  removal reads the columns it needs through its own pending changes. What reads P or C
+  between updates (variance, :meth:`refactor`, :meth:`state`) applies them first, with the
+  same functions, so that reading changes no later result by a bit.
+
+The mean prediction, with its check of x, is one compiled call too
+(:meth:`SquaredExponentialARD.weighted_sum`, on α and Z only); a prediction with the variance
+takes its mean from it, so both give the same mean to the last bit.
 """
 
 from dataclasses import dataclass
@@ -137,11 +155,11 @@ class SparseConfig:
 class SparseOnlineGP:
     """Bounded-cost online GP for n_out outputs on R^d inputs (see the module docstring).
 
-    Arrays have one spare slot (M + 1): a new point enters before the least useful one leaves.
-    Free slots hold zeros in α, P and C, so every operation runs on the full, fixed-size arrays:
-    the cost of an update does not depend on how many points are active. Per joint, P, C
-    and αᵀ are stacked into one (2 (M + 1) + 1, M + 1) array, so one matrix-vector product
-    gives P k, C k and μ = αᵀk.
+    Arrays have one spare slot (m = M + 1): a new point enters before the least useful one
+    leaves. Free slots hold zeros in α, P and C, so every operation runs on the full, fixed-size
+    arrays: the cost of an update does not depend on how many points are active. Per joint the
+    upper triangles of P and C, packed by rows, are stacked into one (2, m (m + 1) / 2) array;
+    changes of them may be pending (:class:`_Pending`) until the next update or read.
     """
 
     def __init__(self, hyperparameters: Hyperparameters, config: SparseConfig = SparseConfig()):
@@ -155,28 +173,12 @@ class SparseOnlineGP:
         self._inputs = np.zeros((slots, d))                 # Z, free rows zero
         self._active = np.zeros(slots, dtype=bool)
         self._size = 0
-        self._stack = np.zeros((n, 2 * slots + 1, slots))  # [P; C; αᵀ] per joint
-        self._stack_views()
+        self._triangles = np.zeros((n, 2, slots * (slots + 1) // 2))   # [P; C] per joint, packed
+        self._alpha = np.zeros((n, slots))
+        self._pending = _Pending.allocate(n, slots)
         self._inducing_noise = np.zeros((n, slots))        # D, zero on free slots
         self._changes = 0                                   # since the last re-factorisation
         self._work = _Workspace.allocate(self.kernel.workspace(slots), n, slots)
-
-    def _stack_views(self) -> None:
-        slots = self._slots
-        self._projection = self._stack[:, :slots]          # P = (K + D)⁻¹
-        self._covariance = self._stack[:, slots:2 * slots]
-        self._alpha = self._stack[:, 2 * slots]
-
-    def __getstate__(self) -> dict:
-        """Pickled without the views into the stack: unpickled views must alias it again, with
-        the same strides, so that a model fitted in a worker process updates bit for bit as one
-        fitted here (a compacted copy would round differently)."""
-        return {k: v for k, v in self.__dict__.items()
-                if k not in ('_projection', '_covariance', '_alpha')}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._stack_views()
 
     @property
     def n_out(self) -> int:
@@ -218,9 +220,9 @@ class SparseOnlineGP:
                 check_query(x, self.dim)    # raises, with the reason
             return mean
         mean = self.predict(x)
-        k = self._work.cross.out          # k(Z, x), left there by the mean's weighted sum
-        ck = np.matmul(self._covariance, k[:, :, None])[:, :, 0]
-        return mean, self._variance(np.vecdot(k, ck))
+        self._settle()
+        # k(Z, x), left there by the mean's weighted sum
+        return mean, self._variance(_quadratic(self._triangles, self._work.cross.out))
 
     def predict_batch(self, inputs: np.ndarray, return_variance: bool = False
                       ) -> Union[np.ndarray, Tuple[np.ndarray, np.ndarray]]:
@@ -228,12 +230,15 @@ class SparseOnlineGP:
         inputs = check_batch(inputs, self.dim)
         mean = np.empty((len(inputs), self.n_out))
         variance = np.empty_like(mean)
+        if return_variance:
+            self._settle()
+            covariance = _unpack(self._triangles[:, 1], self._slots)
         for start in range(0, len(inputs), _BATCH_ROWS):
             k = self.kernel.matrix(inputs[start:start + _BATCH_ROWS], self._inputs)
             rows = slice(start, start + k.shape[1])
             mean[rows] = np.einsum('nbm,nm->bn', k, self._alpha)
             if return_variance:
-                variance[rows] = self._variance(np.einsum('nbm,nbm->bn', k @ self._covariance, k))
+                variance[rows] = self._variance(np.einsum('nbm,nbm->bn', k @ covariance, k))
         return (mean, variance) if return_variance else mean
 
     def expansions(self) -> Tuple[KernelExpansion]:
@@ -265,10 +270,11 @@ class SparseOnlineGP:
         x = np.ascontiguousarray(x, dtype=float)
         k = self.kernel.cross(self._inputs, x, work=self._work.cross)
         added, removed = _absorb(
-            x, np.ascontiguousarray(y, dtype=float), k, self._inputs, self._active, self._stack,
-            self._inducing_noise, self._size, self._signal, self._noise, int(config.capacity),
-            float(config.novelty_threshold), float(config.forgetting_rate), float(config.jitter),
-            float(config.min_pivot), self._work)
+            x, np.ascontiguousarray(y, dtype=float), k, self._inputs, self._active,
+            self._triangles, self._alpha, self._inducing_noise, self._size, self._signal,
+            self._noise, int(config.capacity), float(config.novelty_threshold),
+            float(config.forgetting_rate), float(config.jitter), float(config.min_pivot),
+            self._pending, self._work)
         self._size += (added >= 0) - (removed >= 0)
         self._changes += (added >= 0) + (removed >= 0)
         if self._changes >= config.refactor_interval:
@@ -278,13 +284,12 @@ class SparseOnlineGP:
         return UpdateResult(True, action, '', self._work.residual.copy())
 
     def refactor(self) -> None:
-        """Rebuild P = (K(Z, Z) + D)⁻¹ from a Cholesky factorisation and symmetrise C.
+        """Rebuild P = (K(Z, Z) + D)⁻¹ from a Cholesky factorisation.
 
         Predictions do not change (they use α and C only); later updates use the fresh P.
         """
+        self._settle()
         self._changes = 0
-        covariance = self._covariance
-        covariance[...] = 0.5 * (covariance + np.swapaxes(covariance, 1, 2))
         slots = np.flatnonzero(self._active)
         if slots.size == 0:
             return
@@ -294,30 +299,45 @@ class SparseOnlineGP:
             inverse_factor = np.linalg.inv(np.linalg.cholesky(gram))
         except np.linalg.LinAlgError:   # unreachable for finite Z: λ_min ≥ jitter σ_f²
             return
-        self._projection[:, slots[:, None], slots[None, :]] = (
+        projection = np.zeros((self.n_out, self._slots, self._slots))
+        projection[:, slots[:, None], slots[None, :]] = (
             np.swapaxes(inverse_factor, 1, 2) @ inverse_factor)
+        self._triangles[:, 0] = _pack(projection)
+
+    def _settle(self) -> None:
+        """Apply the pending changes of P and C (no effect on any result, see the module)."""
+        _settle(self._triangles, self._pending)
 
     # ------------------------------------------------------------------ state
 
     def state(self) -> Dict[str, np.ndarray]:
-        """Everything that defines the model besides hyperparameters and config, as array
-        copies (see :mod:`.storage`)."""
-        return {'inputs': self._inputs.copy(), 'active': self._active.copy(),
-                'stack': self._stack.copy(), 'inducing_noise': self._inducing_noise.copy(),
-                'changes': np.array(self._changes)}
+        """Everything that defines the model besides hyperparameters and config, as arrays (see
+        :mod:`.storage`): ``stack`` is [P; C; αᵀ] per joint, (n_out, 2 m + 1, m) with P and C
+        in full, as the model stored them before they were packed."""
+        self._settle()
+        triangles, slots = self._triangles, self._slots
+        stack = np.concatenate([_unpack(triangles[:, 0], slots), _unpack(triangles[:, 1], slots),
+                                self._alpha[:, None, :]], axis=1)
+        return {'inputs': self._inputs.copy(), 'active': self._active.copy(), 'stack': stack,
+                'inducing_noise': self._inducing_noise.copy(), 'changes': np.array(self._changes)}
 
     @classmethod
     def from_state(cls, hyperparameters: Hyperparameters, config: SparseConfig,
                    state: Dict[str, np.ndarray]) -> 'SparseOnlineGP':
-        """Inverse of :meth:`state`; ValueError if the arrays do not fit the configuration."""
+        """Inverse of :meth:`state` (P and C from their upper triangles); ValueError if the
+        arrays do not fit the configuration."""
         model = cls(hyperparameters, config)
+        slots = model._slots
+        stack = np.zeros((model.n_out, 2 * slots + 1, slots))
         for name, target in (('inputs', model._inputs), ('active', model._active),
-                             ('stack', model._stack),
-                             ('inducing_noise', model._inducing_noise)):
+                             ('stack', stack), ('inducing_noise', model._inducing_noise)):
             value = np.asarray(state[name])
             if value.shape != target.shape:
                 raise ValueError(f'state {name!r} has shape {value.shape}, expected {target.shape}')
             target[...] = value
+        model._triangles[:, 0] = _pack(stack[:, :slots])
+        model._triangles[:, 1] = _pack(stack[:, slots:2 * slots])
+        model._alpha[...] = stack[:, 2 * slots]
         model._changes = int(state['changes'])
         model._size = int(model._active.sum())
         if model._size > config.capacity:
@@ -326,25 +346,48 @@ class SparseOnlineGP:
 
 
 def warm_up() -> None:
-    """Compile the update's and the kernel's loops now, or load them from numba's cache
-    (~10 s to compile, ~0.2 s to load), so that no real sample waits for it: a tiny model
-    takes a sample and makes a prediction. Models of one output and of several use the same
-    argument types but for α's layout (its (1, M) view is contiguous), so both are warmed up."""
-    for n_out in (1, 2):
-        model = SparseOnlineGP(Hyperparameters.default(n_out, 1))
-        model.update(np.zeros(1), np.ones(n_out))
-        model.predict(np.zeros(1))
+    """Compile the update's, the variance's and the kernel's loops now, or load them from
+    numba's cache (~10 s to compile, ~0.2 s to load), so that no real sample waits for it: a
+    tiny model takes a sample and makes a prediction with and without the variance."""
+    model = SparseOnlineGP(Hyperparameters.default(2, 1))
+    model.update(np.zeros(1), np.ones(2))
+    model.predict(np.zeros(1), return_variance=True)
+
+
+def _pack(full: np.ndarray) -> np.ndarray:
+    """Upper triangles (n, m (m + 1) / 2), packed by rows, of matrices (n, m, m)."""
+    rows, columns = np.triu_indices(full.shape[-1])
+    return full[:, rows, columns]
+
+
+def _unpack(triangles: np.ndarray, slots: int) -> np.ndarray:
+    """The symmetric matrices (n, m, m) of upper triangles packed by rows (n, m (m + 1) / 2)."""
+    rows, columns = np.triu_indices(slots)
+    full = np.empty((len(triangles), slots, slots))
+    full[:, rows, columns] = triangles
+    full[:, columns, rows] = triangles
+    return full
+
+
+class _Pending(NamedTuple):
+    """Changes of P and C not yet applied, for n joints and m slots: Σ_t l_t r_tᵀ per joint
+    (``left`` and ``right`` rows 0-1 for P, 2-4 for C), then zero row and column ``freed``."""
+
+    left: np.ndarray        # (5, n, m)
+    right: np.ndarray       # (5, n, m)
+    counts: np.ndarray      # terms of P, terms of C, freed slot (-1: none)
+
+    @classmethod
+    def allocate(cls, n: int, m: int) -> '_Pending':
+        return cls(np.zeros((5, n, m)), np.zeros((5, n, m)), np.array([0, 0, -1]))
 
 
 class _Workspace(NamedTuple):
-    """Buffers of :func:`_absorb`, for n joints and m slots; ``left`` and ``right`` hold the
-    pending rank-one changes l rᵀ, of P in rows 0-1 and of C in rows 2-4."""
+    """Buffers of :func:`_absorb`, for n joints and m slots."""
 
     cross: CrossWorkspace
-    products: np.ndarray    # [P k; C k; μ] per joint (n, 2 m + 1)
+    products: np.ndarray    # [P k; C k] per joint (n, 2, m)
     gain: np.ndarray        # (n, m)
-    left: np.ndarray        # (5, n, m)
-    right: np.ndarray       # (5, n, m)
     column: np.ndarray      # (n, m)
     residual: np.ndarray    # y - μ(x) (n,)
     variance: np.ndarray    # σ²(x) (n,)
@@ -352,41 +395,37 @@ class _Workspace(NamedTuple):
 
     @classmethod
     def allocate(cls, cross: CrossWorkspace, n: int, m: int) -> '_Workspace':
-        return cls(cross, np.empty((n, 2 * m + 1)), np.empty((n, m)), np.zeros((5, n, m)),
-                   np.zeros((5, n, m)), np.empty((n, m)), np.empty(n), np.empty(n), np.empty(n))
+        return cls(cross, np.empty((n, 2, m)), np.empty((n, m)), np.empty((n, m)), np.empty(n),
+                   np.empty(n), np.empty(n))
 
 
-#: Rows of the pending changes in :class:`_Workspace`.
+#: Rows of the pending changes of P and of C in :class:`_Pending`.
 _PROJECTION_ROWS, _COVARIANCE_ROWS = 0, 2
 
 
 @numba.njit(cache=True)
-def _absorb(x, y, k, inputs, active, stack, inducing_noise, size, signal, noise, capacity,
-            novelty_threshold, forgetting_rate, jitter, min_pivot, work):
+def _absorb(x, y, k, inputs, active, triangles, alpha, inducing_noise, size, signal, noise,
+            capacity, novelty_threshold, forgetting_rate, jitter, min_pivot, pending, work):
     """Absorb the sample (x, y), k = k(Z, x) (the module docstring's add, Kalman step with
-    forgetting, and removal); returns the slots (added, removed), -1 for none; the residual
-    is work.residual."""
+    forgetting, and removal), leaving its changes of P and C pending; returns the slots
+    (added, removed), -1 for none; the residual is work.residual."""
     n, m = inducing_noise.shape
-    products, gain, residual = work.products, work.gain, work.residual
+    gain, residual = work.gain, work.residual
     variance, unexplained = work.variance, work.unexplained
-    for j in range(n):
-        np.dot(stack[j], k[j], products[j])
-    h, ck = products[:, :m], products[:, m:2 * m]
+    _sweep(triangles, pending, k, work.products)
+    h, ck = work.products[:, 0], work.products[:, 1]
     novelty = 0.0
     for j in range(n):
-        residual[j] = y[j] - products[j, 2 * m]
+        residual[j] = y[j] - _dot(k[j], alpha[j])
         variance[j] = min(max(signal[j] + _dot(k[j], ck[j]), 0.0), signal[j])      # σ²(x)
         unexplained[j] = max(signal[j] - _dot(k[j], h[j]), 0.0)                     # γ
         novelty = max(novelty, unexplained[j] / signal[j])
-    pending_p, pending_c = 0, 0
     added = -1
     if size == 0 or novelty > novelty_threshold:
         added = _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active,
-                           inducing_noise, work)
-        pending_p += 1
+                           inducing_noise, pending)
         size += 1
     for j in range(n):
-        alpha = stack[j, 2 * m]
         for i in range(m):
             gain[j, i] = ck[j, i] + h[j, i]                                          # v = P S P k
         along = max(_dot(k[j], gain[j]), _TINY * signal[j])                         # q = hᵀ S h
@@ -398,21 +437,15 @@ def _absorb(x, y, k, inputs, active, stack, inducing_noise, size, signal, noise,
         shrink = inflation / (along * scale * scale) - 1.0 / innovation
         for i in range(m):
             v = gain[j, i] * scale                                                    # (1 + δ) v
-            alpha[i] += v * step
-            work.left[_COVARIANCE_ROWS, j, i] = v * shrink
-            work.right[_COVARIANCE_ROWS, j, i] = v
-    pending_c += 1
+            alpha[j, i] += v * step
+            pending.left[_COVARIANCE_ROWS, j, i] = v * shrink
+            pending.right[_COVARIANCE_ROWS, j, i] = v
+    pending.counts[1] = 1
     removed = -1
     if size > capacity:
-        removed = _least_useful(stack, active, signal, work, pending_p)
-        _remove_point(removed, stack, work, pending_p, pending_c)
-        pending_p += 1
-        pending_c += 2
-    _apply(stack, 0, work.left[:pending_p], work.right[:pending_p])
-    _apply(stack, m, work.left[_COVARIANCE_ROWS:_COVARIANCE_ROWS + pending_c],
-           work.right[_COVARIANCE_ROWS:_COVARIANCE_ROWS + pending_c])
-    if removed >= 0:
-        _free_slot(removed, inputs, active, stack, inducing_noise)
+        removed = _least_useful(triangles, alpha, active, signal, pending)
+        _remove_point(removed, triangles, alpha, pending, work)
+        _free_slot(removed, inputs, active, alpha, inducing_noise, pending)
     return added, removed
 
 
@@ -426,10 +459,124 @@ def _dot(a, b):
 
 
 @numba.njit(cache=True)
+def _sweep(triangles, pending, k, products):
+    """:func:`_settle`, and products[j] = [P_j k_j; C_j k_j] of the settled matrices: per
+    triangle a pass that settles it, if anything is pending, then one that forms its product,
+    from the cache (0.36 MB a triangle at M = 300). Always the same two functions, so that a
+    product's bits do not depend on when the changes were settled."""
+    n = triangles.shape[0]
+    for j in range(n):
+        for matrix in range(2):
+            triangle = triangles[j, matrix]
+            if pending.counts[matrix] > 0 or pending.counts[2] >= 0:
+                _settle_matrix(triangle, pending, matrix, j)
+            _product(triangle, k[j], products[j, matrix])
+    _clear(pending)
+
+
+@numba.njit(cache=True)
+def _settle(triangles, pending):
+    """Apply every pending change to P and C; none is pending after."""
+    n = triangles.shape[0]
+    for j in range(n):
+        for matrix in range(2):
+            if pending.counts[matrix] > 0 or pending.counts[2] >= 0:
+                _settle_matrix(triangles[j, matrix], pending, matrix, j)
+    _clear(pending)
+
+
+@numba.njit(cache=True)
+def _clear(pending):
+    """No change pending."""
+    pending.counts[0] = 0
+    pending.counts[1] = 0
+    pending.counts[2] = -1
+
+
+@numba.njit(cache=True)
+def _row_start(i, m):
+    """Where row i (A_ic for c = i..m-1) of an m x m upper triangle packed by rows starts."""
+    return i * m - i * (i - 1) // 2
+
+
+@numba.njit(cache=True)
+def _settle_matrix(triangle, pending, matrix, j):
+    """Joint j's P (``matrix`` 0) or C (1), stored as ``triangle``, += its 0 to 3 pending terms
+    Σ_t l_t r_tᵀ, row by row; then row and column of the freed slot are zeroed."""
+    m = pending.left.shape[2]
+    first = _PROJECTION_ROWS if matrix == 0 else _COVARIANCE_ROWS
+    terms, freed = pending.counts[matrix], pending.counts[2]
+    left, right = pending.left, pending.right
+    if terms == 1:
+        a, first_right = left[first, j], right[first, j]
+        for i in range(m):
+            start = _row_start(i, m)
+            row, ai, late = triangle[start:start + m - i], a[i], first_right[i:]
+            for c in range(row.shape[0]):
+                row[c] += ai * late[c]
+    elif terms == 2:
+        a, first_right = left[first, j], right[first, j]
+        b, second_right = left[first + 1, j], right[first + 1, j]
+        for i in range(m):
+            start = _row_start(i, m)
+            row, ai, late = triangle[start:start + m - i], a[i], first_right[i:]
+            bi, second = b[i], second_right[i:]
+            for c in range(row.shape[0]):
+                row[c] += ai * late[c] + bi * second[c]
+    elif terms == 3:
+        a, first_right = left[first, j], right[first, j]
+        b, second_right = left[first + 1, j], right[first + 1, j]
+        d, third_right = left[first + 2, j], right[first + 2, j]
+        for i in range(m):
+            start = _row_start(i, m)
+            row, ai, late = triangle[start:start + m - i], a[i], first_right[i:]
+            bi, second, di, third = b[i], second_right[i:], d[i], third_right[i:]
+            for c in range(row.shape[0]):
+                row[c] += ai * late[c] + bi * second[c] + di * third[c]
+    if freed >= 0:
+        for i in range(freed):
+            triangle[_row_start(i, m) + freed - i] = 0.0
+        start = _row_start(freed, m)
+        triangle[start:start + m - freed] = 0.0
+
+
+@numba.njit(cache=True, fastmath={'reassoc'})
+def _product(triangle, k, out):
+    """out = A k for the symmetric m x m A stored as ``triangle``, row by row (the module
+    docstring's product). The sums may be reassociated: the compiler then keeps vector partial
+    sums of a row's dot product, where one chain of additions would bound the pass by the
+    addition's latency (~3x slower); their order depends on m only, so the result is
+    deterministic. (Two rows at a time were faster from the cache but ~2x slower from
+    memory: the hardware prefetcher follows one stream better than two.)"""
+    m = k.shape[0]
+    out[:] = 0.0
+    for i in range(m):
+        start = _row_start(i, m)
+        row = triangle[start:start + m - i]          # A_ic for c = i..m-1
+        ki, ahead, tail = k[i], k[i:], out[i:]
+        total = row[0] * ki
+        for c in range(1, row.shape[0]):
+            total += row[c] * ahead[c]
+            tail[c] += ki * row[c]
+        out[i] += total
+
+
+@numba.njit(cache=True)
+def _quadratic(triangles, k):
+    """kᵀ C_j k per joint (n,), C settled."""
+    n, m = k.shape
+    result, product = np.empty(n), np.empty(m)
+    for j in range(n):
+        _product(triangles[j, 1], k[j], product)
+        result[j] = _dot(k[j], product)
+    return result
+
+
+@numba.njit(cache=True)
 def _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active, inducing_noise,
-               work):
+               pending):
     """Make x an inducing input in the first free slot: queue P's Schur-complement border
-    (pending row 0), keep α and C (their new entries are zero), and turn k and h into the
+    (pending P term 0), keep α and C (their new entries are zero), and turn k and h into the
     covariances with and the projection on the grown set. Returns the slot."""
     n, m = k.shape
     slot = 0
@@ -440,24 +587,30 @@ def _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active, 
         share = unexplained[j] / pivot
         for i in range(m):
             border = -1.0 if i == slot else h[j, i]
-            work.left[_PROJECTION_ROWS, j, i] = border / pivot
-            work.right[_PROJECTION_ROWS, j, i] = border
+            pending.left[_PROJECTION_ROWS, j, i] = border / pivot
+            pending.right[_PROJECTION_ROWS, j, i] = border
             h[j, i] -= border * share
         k[j, slot] = signal[j]
         inducing_noise[j, slot] = pivot - unexplained[j]
     inputs[slot] = x
     active[slot] = True
+    pending.counts[0] = 1
     return slot
 
 
 @numba.njit(cache=True)
-def _pending_column(stack, offset, left, right, slot, out):
-    """Column ``slot`` of every A_j = stack[j, offset:offset + m] + Σ_t l_t,j r_t,jᵀ, read as
-    row ``slot`` (contiguous; A_j and every pending l rᵀ are symmetric)."""
+def _pending_column(triangles, matrix, left, right, slot, out):
+    """Column ``slot`` of every A_j (P for ``matrix`` 0, C for 1) plus its pending terms
+    Σ_t l_t,j r_t,jᵀ (left, right (terms, n, m)), read through row ``slot`` of the
+    symmetric sum."""
     n, m = out.shape
+    start = _row_start(slot, m)
     for j in range(n):
-        for i in range(m):
-            out[j, i] = stack[j, offset + slot, i]
+        triangle = triangles[j, matrix]
+        for i in range(slot):
+            out[j, i] = triangle[_row_start(i, m) + slot - i]
+        for i in range(slot, m):
+            out[j, i] = triangle[start + i - slot]
         for t in range(left.shape[0]):
             weight = left[t, j, slot]
             for i in range(m):
@@ -465,90 +618,69 @@ def _pending_column(stack, offset, left, right, slot, out):
 
 
 @numba.njit(cache=True)
-def _least_useful(stack, active, signal, work, pending_p):
+def _least_useful(triangles, alpha, active, signal, pending):
     """Active slot with the smallest score max_j |α_j,i| / (P_j,ii σ_f,j), P with its pending
     changes."""
-    n, m = work.gain.shape
-    left, right = work.left[:pending_p], work.right[:pending_p]
+    n, m = alpha.shape
+    first, last = _PROJECTION_ROWS, _PROJECTION_ROWS + pending.counts[0]
+    left, right = pending.left[first:last], pending.right[first:last]
     best, best_score = -1, np.inf
     for i in range(m):
         if not active[i]:
             continue
+        start = _row_start(i, m)
         score = 0.0
         for j in range(n):
-            diagonal = stack[j, i, i]
-            for t in range(pending_p):
+            diagonal = triangles[j, 0, start]
+            for t in range(left.shape[0]):
                 diagonal += left[t, j, i] * right[t, j, i]
-            score = max(score, abs(stack[j, 2 * m, i]) / (diagonal * np.sqrt(signal[j])))
+            score = max(score, abs(alpha[j, i]) / (diagonal * np.sqrt(signal[j])))
         if score < best_score:
             best, best_score = i, score
     return best
 
 
 @numba.njit(cache=True)
-def _remove_point(slot, stack, work, pending_p, pending_c):
+def _remove_point(slot, triangles, alpha, pending, work):
     """Marginalise u at ``slot`` out of q(u) exactly: update α, queue the changes of P (one
-    row) and C (two rows); :func:`_free_slot` then clears the slot."""
-    n, m = work.gain.shape
+    term) and C (two terms); :func:`_free_slot` then clears the slot."""
+    n, m = alpha.shape
     column = work.column
-    _pending_column(stack, 0, work.left[:pending_p], work.right[:pending_p], slot, column)
+    terms_p, terms_c = pending.counts[0], pending.counts[1]
+    row = _PROJECTION_ROWS + terms_p
+    _pending_column(triangles, 0, pending.left[_PROJECTION_ROWS:row],
+                    pending.right[_PROJECTION_ROWS:row], slot, column)
     a = work.gain                       # v is no longer needed: a = P e_i / P_ii
-    row = pending_p
     for j in range(n):
         pivot = column[j, slot]
-        alpha_slot = stack[j, 2 * m, slot]
+        alpha_slot = alpha[j, slot]
         for i in range(m):
             a[j, i] = column[j, i] / pivot
-            stack[j, 2 * m, i] -= alpha_slot * a[j, i]
-            work.left[row, j, i] = column[j, i] / -pivot
-            work.right[row, j, i] = column[j, i]
-    first = _COVARIANCE_ROWS + pending_c
-    _pending_column(stack, m, work.left[_COVARIANCE_ROWS:first],
-                    work.right[_COVARIANCE_ROWS:first], slot, column)
+            alpha[j, i] -= alpha_slot * a[j, i]
+            pending.left[row, j, i] = column[j, i] / -pivot
+            pending.right[row, j, i] = column[j, i]
+    first = _COVARIANCE_ROWS + terms_c
+    _pending_column(triangles, 1, pending.left[_COVARIANCE_ROWS:first],
+                    pending.right[_COVARIANCE_ROWS:first], slot, column)
     for j in range(n):
         half = 0.5 * column[j, slot]
         for i in range(m):
             b = column[j, i] - half * a[j, i]
-            work.left[first, j, i] = -a[j, i]
-            work.right[first, j, i] = b
-            work.left[first + 1, j, i] = -b
-            work.right[first + 1, j, i] = a[j, i]
+            pending.left[first, j, i] = -a[j, i]
+            pending.right[first, j, i] = b
+            pending.left[first + 1, j, i] = -b
+            pending.right[first + 1, j, i] = a[j, i]
+    pending.counts[0] = terms_p + 1
+    pending.counts[1] = terms_c + 2
 
 
 @numba.njit(cache=True)
-def _apply(stack, offset, left, right):
-    """stack[j, offset:offset + m] += Σ_t l_t,j r_t,jᵀ for 0 to 3 terms t, in one pass over each
-    row."""
-    terms, n, m = left.shape
-    if terms == 0:
-        return
-    for j in range(n):
-        first, second, third = right[0, j], right[min(1, terms - 1), j], right[terms - 1, j]
-        for i in range(m):
-            target = stack[j, offset + i]
-            a = left[0, j, i]
-            if terms == 1:
-                for c in range(m):
-                    target[c] += a * first[c]
-            elif terms == 2:
-                b = left[1, j, i]
-                for c in range(m):
-                    target[c] += a * first[c] + b * second[c]
-            else:
-                b, d = left[1, j, i], left[2, j, i]
-                for c in range(m):
-                    target[c] += a * first[c] + b * second[c] + d * third[c]
-
-
-@numba.njit(cache=True)
-def _free_slot(slot, inputs, active, stack, inducing_noise):
-    """Zero the slot's rows and columns of P and C, its α, D and z, and mark it free."""
-    n, m = inducing_noise.shape
-    for j in range(n):
-        stack[j, slot, :] = 0.0
-        stack[j, m + slot, :] = 0.0
-        stack[j, :2 * m, slot] = 0.0
-        stack[j, 2 * m, slot] = 0.0
+def _free_slot(slot, inputs, active, alpha, inducing_noise, pending):
+    """Zero the slot's α, D and z, mark it free, and queue the zeroing of its rows and columns
+    of P and C."""
+    for j in range(alpha.shape[0]):
+        alpha[j, slot] = 0.0
         inducing_noise[j, slot] = 0.0
     inputs[slot] = 0.0
     active[slot] = False
+    pending.counts[2] = slot
