@@ -5,6 +5,7 @@ publish stamps, and writes refused without harm to the bag."""
 
 import functools
 import io
+import os
 import random
 import struct
 from collections import Counter
@@ -169,7 +170,7 @@ def plain_bag_writer(monkeypatch, path, **options):
     """A BagWriter that adds each message through mcap's ``Writer.add_message`` (as before the
     ChunkBuffer): ``install`` hands back the writer itself."""
     with monkeypatch.context() as patch:
-        patch.setattr(chunk_buffer, 'install', lambda writer: writer)
+        patch.setattr(chunk_buffer, 'install', lambda writer, close_chunk=None: writer)
         return BagWriter(path, **options)
 
 
@@ -222,15 +223,17 @@ def record(bag, count, flush_at=None):
 STATISTICS = {'/joint_states': TopicStatistics(received=5, sequence_gaps=1)}
 
 
+@pytest.mark.parametrize('background', [False, True])
 @pytest.mark.parametrize('compression', sorted(COMPRESSIONS))
 @pytest.mark.parametrize('chunk_size', CHUNK_SIZES)
-def test_bag_is_the_bag_of_plain_add_message(tmp_path, monkeypatch, compression, chunk_size):
+def test_bag_is_the_bag_of_plain_add_message(tmp_path, monkeypatch, compression, chunk_size,
+                                             background):
     files = {}
     for name in ('plain', 'fast'):
         path = files[name] = tmp_path / f'{name}.mcap'
         options = {'chunk_size': chunk_size, 'compression': compression}
         bag = (plain_bag_writer(monkeypatch, path, **options) if name == 'plain'
-               else BagWriter(path, **options))
+               else BagWriter(path, background=background, **options))
         with bag:
             written = record(bag, 500, flush_at=200)
             bag.add_metadata(RECORDER_STATISTICS, statistics_metadata(STATISTICS))
@@ -338,3 +341,42 @@ def test_refused_write_leaves_the_bag_intact(tmp_path, monkeypatch):
                 bag.write(channel, T0 + k, b'\x00\x01\x00\x00' + bytes(k))
     assert paths['fast'].read_bytes() == paths['plain'].read_bytes()
     assert read_info(paths['fast']).message_count == 21
+
+
+def test_background_chunks_are_the_chunks_closed_at_once(tmp_path):
+    """close_chunk seals where flush closes; the closing thread writes the same bytes, and
+    flush waits for it."""
+    paths = {background: tmp_path / f'{background}.mcap' for background in (False, True)}
+    for background, path in paths.items():
+        with BagWriter(path, chunk_size=4000, background=background) as bag:
+            channel = bag.add_topic('/joint_states', TOPICS['/joint_states'])
+            for k in range(400):
+                bag.write(channel, T0 + k, payload('/joint_states', k))
+                if k % 97 == 0:
+                    bag.close_chunk()
+                if k == 250:
+                    bag.flush()
+                    assert read_info(path).message_count == 251   # on disk at once
+    assert paths[True].read_bytes() == paths[False].read_bytes()
+    assert read_info(paths[True]).chunk_count > 400 * 250 // 4000
+
+
+def test_a_failed_background_chunk_is_raised_and_the_bag_ends_before_it(tmp_path, monkeypatch):
+    path = tmp_path / 'full.mcap'
+    bag = BagWriter(path, chunk_size=2000, background=True)
+    channel = bag.add_topic('/joint_states', TOPICS['/joint_states'])
+    for k in range(50):
+        bag.write(channel, T0 + k, payload('/joint_states', k))
+    bag.flush()
+    good = path.read_bytes()
+    monkeypatch.setattr(os, 'write', lambda fd, data: (_ for _ in ()).throw(OSError(28, 'full')))
+    with pytest.raises(OSError, match='could not be written'):
+        for k in range(50, 500):
+            bag.write(channel, T0 + k, payload('/joint_states', k))
+        bag.flush()
+    monkeypatch.undo()
+    with pytest.raises(OSError):
+        bag.close()
+    assert path.read_bytes() == good
+    info = read_info(path)
+    assert not info.finished and info.message_count == 50

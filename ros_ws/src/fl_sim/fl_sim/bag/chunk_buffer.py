@@ -13,6 +13,10 @@ writer closes the chunk. The writer still does everything else (schemas, channel
 compressing and indexing chunks, metadata, the summary), so the file is byte for byte
 what ``Writer.add_message`` writes for the same calls (``test_bag_writer``).
 
+A full chunk can also be *sealed* (:meth:`ChunkBuffer.seal`): its records move to a buffer of
+their own, which :func:`close_sealed` has the writer close later, in another thread, while
+messages go on into an empty open chunk (fl_sim.bag.writer, ``background``). The file is the same.
+
 This module is the one place that uses the writer's private state (mcap 1.6.0): its
 name-mangled ``__chunk_builder`` (replaced), ``__statistics`` (each closed chunk's messages are
 counted in) and ``__chunk_size``, and the order in which ``Writer.__finalize_chunk`` uses a
@@ -22,7 +26,7 @@ checked against this list before :data:`VERIFIED_MCAP_VERSION` is updated.
 """
 
 import struct
-from typing import Callable, Dict, List, Set, Union
+from typing import Callable, Dict, List, Optional, Set, Union
 
 from mcap._chunk_builder import ChunkBuilder
 from mcap.data_stream import RecordBuilder
@@ -149,6 +153,15 @@ class ChunkBuffer:
                     + struct.pack(f'<{len(entries)}Q', *entries))
                 for channel_id, entries in self._entries.items()}
 
+    def seal(self) -> 'ChunkBuffer':
+        """Move the open chunk's records to a new buffer (for :func:`close_sealed`) and start an
+        empty chunk here; channels stay registered."""
+        sealed = ChunkBuffer(self._statistics, self._chunk_size, self._close_chunk)
+        sealed._records, sealed._entries = self._records, self._entries
+        sealed._channel_ids = self._channel_ids
+        self._records, self._entries = bytearray(), {}
+        return sealed
+
     def end(self) -> bytes:
         """The chunk's records; the writer is closing the chunk."""
         return bytes(self._records)
@@ -170,10 +183,11 @@ class ChunkBuffer:
         self._entries.clear()
 
 
-def install(writer: Writer) -> ChunkBuffer:
+def install(writer: Writer, close_chunk: Optional[Callable[[], None]] = None) -> ChunkBuffer:
     """Put a :class:`ChunkBuffer` in place of ``writer``'s ChunkBuilder and return it.
 
-    ``writer`` must be chunked and hold no schema, channel or message yet.
+    ``writer`` must be chunked and hold no schema, channel or message yet. ``close_chunk`` is
+    called when a message fills the chunk (default: ``writer.flush``, which closes it at once).
     Raises :class:`McapWriterMismatch` if its private state is not what this module expects.
     """
     try:
@@ -192,6 +206,17 @@ def install(writer: Writer) -> ChunkBuffer:
         raise McapWriterMismatch('the writer already has schemas, channels or messages in its '
                                  'open chunk')
     # writer.flush closes the chunk as add_message's size check does, then flushes the stream
-    buffer = ChunkBuffer(statistics, chunk_size, writer.flush)
+    buffer = ChunkBuffer(statistics, chunk_size, close_chunk or writer.flush)
     writer._Writer__chunk_builder = buffer                 # type: ignore[attr-defined]
     return buffer
+
+
+def close_sealed(writer: Writer, sealed: ChunkBuffer, buffer: ChunkBuffer) -> None:
+    """Have ``writer`` close the ``sealed`` chunk (compress, write, index it) as it closes its
+    open one, then give it back its open ``buffer``. The caller keeps anything else from using
+    the writer meanwhile."""
+    writer._Writer__chunk_builder = sealed                 # type: ignore[attr-defined]
+    try:
+        writer.flush()
+    finally:
+        writer._Writer__chunk_builder = buffer             # type: ignore[attr-defined]

@@ -1,10 +1,15 @@
 """Writing a rosbag2-compatible MCAP file (:class:`BagWriter`), readable up to the last closed
 chunk if the process is killed. Messages go into the open chunk through :mod:`.chunk_buffer`
 (about a microsecond each, inside the publishing node's thread); mcap's ``Writer`` does the
-rest."""
+rest. Closing a chunk (compressing and writing a MiB) takes milliseconds; with ``background``
+that happens in a thread of the writer's own (as rosbag2's recorder writes from a cache in a
+thread of its own), whose compression and writes run beside the publishing thread, which only
+seals the full chunk and goes on."""
 
 import os
+import queue
 import struct
+import threading
 from pathlib import Path
 from typing import Callable, Dict, Mapping, Optional, Sequence, Set, Tuple
 
@@ -69,12 +74,16 @@ class BagWriter:
 
     ``chunk_size`` [bytes, uncompressed] closes a chunk once exceeded; ``compression`` is one of
     ``none``, ``lz4``, ``zstd``. ``definition`` maps a type name to ``(encoding, text)``
-    (default :func:`message_definition`).
+    (default :func:`message_definition`). ``background``: full chunks are closed by a thread of
+    the writer (module docstring; the file is the same byte for byte). After a failure there (a
+    full disk) the file ends with the last chunk written, and every sealing, flush and close
+    raises it. Messages are written from one thread at a time.
     """
 
     def __init__(self, path: PathLike, chunk_size: int = 1 << 20, compression: str = 'zstd',
                  library: str = LIBRARY,
-                 definition: Callable[[str], Tuple[str, str]] = message_definition) -> None:
+                 definition: Callable[[str], Tuple[str, str]] = message_definition,
+                 background: bool = False) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(f'compression {compression!r} is not one of {sorted(COMPRESSIONS)}')
         if chunk_size <= 0:
@@ -83,7 +92,13 @@ class BagWriter:
         self._file = _UnbufferedFile(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size,
                               compression=COMPRESSIONS[compression])
-        self._add_message = chunk_buffer.install(self._writer).add_message
+        self._lock = threading.Lock()        # the writer: the closing thread, or the caller
+        self._closer: Optional[_ChunkCloser] = None
+        self._buffer = chunk_buffer.install(self._writer,
+                                            self.close_chunk if background else None)
+        if background:
+            self._closer = _ChunkCloser(self._writer, self._buffer, self._lock)
+        self._add_message = self._buffer.add_message
         self._writer.start(profile=PROFILE, library=library)
         self._definition = definition
         self._schemas: Dict[str, Tuple[int, bool]] = {}  # type -> (schema id, stamped)
@@ -96,6 +111,11 @@ class BagWriter:
         """Register a topic (and its type's schema, once per type); returns the channel id."""
         if topic in self._topics:
             raise ValueError(f'topic {topic} is already in the bag')
+        with self._lock:
+            return self._add_topic(topic, type_name, offered_qos, type_hash)
+
+    def _add_topic(self, topic: str, type_name: str, offered_qos: Sequence[OfferedQos],
+                   type_hash: str) -> int:
         if type_name not in self._schemas:
             try:
                 encoding, text = self._definition(type_name)
@@ -128,24 +148,86 @@ class BagWriter:
                     publish_time_ns = stamp
         self._add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
 
+    def close_chunk(self) -> None:
+        """Close the open chunk: at once, or (``background``) seal it for the closing thread."""
+        if self._closer is None:
+            self._writer.flush()
+        elif self._buffer.num_messages:
+            self._closer.submit(self._buffer.seal())
+
     def flush(self) -> None:
         """Close the open chunk and hand everything to the operating system."""
-        self._writer.flush()
+        self._drain()
+        with self._lock:
+            self._writer.flush()
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
-        self._writer.add_metadata(name, dict(data))
+        self._drain()
+        with self._lock:
+            self._writer.add_metadata(name, dict(data))
 
     def close(self) -> None:
         """Write the last chunk, the summary and the footer; idempotent."""
         if not self._closed:
             self._closed = True
             try:
+                self._drain()
                 self._writer.finish()
             finally:
+                if self._closer is not None:
+                    self._closer.stop()
                 self._file.close()
+
+    def _drain(self) -> None:
+        """Wait for the chunks sealed so far to be written; raise the closing thread's error."""
+        if self._closer is not None:
+            self._closer.wait()
 
     def __enter__(self) -> 'BagWriter':
         return self
 
     def __exit__(self, *exc_info) -> None:
         self.close()
+
+
+class _ChunkCloser:
+    """The thread that has the writer close sealed chunks, one after the other, in order."""
+
+    def __init__(self, writer: Writer, buffer: chunk_buffer.ChunkBuffer,
+                 lock: threading.Lock) -> None:
+        self._writer, self._buffer, self._lock = writer, buffer, lock
+        self._sealed: queue.Queue = queue.Queue()
+        self._failure: Optional[BaseException] = None
+        self._thread = threading.Thread(target=self._run, name='bag-chunks', daemon=True)
+        self._thread.start()
+
+    def submit(self, sealed: chunk_buffer.ChunkBuffer) -> None:
+        self._raise_failure()
+        self._sealed.put(sealed)
+
+    def wait(self) -> None:
+        self._sealed.join()
+        self._raise_failure()
+
+    def stop(self) -> None:
+        self._sealed.put(None)
+        self._thread.join()
+
+    def _raise_failure(self) -> None:
+        """After a chunk failed to be written, nothing more is: every call says so."""
+        if self._failure is not None:
+            raise OSError(f'the bag could not be written: {self._failure}') from self._failure
+
+    def _run(self) -> None:
+        while True:
+            sealed = self._sealed.get()
+            try:
+                if sealed is None:
+                    return
+                if self._failure is None:   # after a failure the file ends at the last good chunk
+                    with self._lock:
+                        chunk_buffer.close_sealed(self._writer, sealed, self._buffer)
+            except Exception as error:
+                self._failure = error
+            finally:
+                self._sealed.task_done()
