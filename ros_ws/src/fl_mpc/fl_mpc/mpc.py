@@ -160,7 +160,8 @@ class Mpc:
             self._solvers.append(solver)
 
     def solve(self, q0: np.ndarray, qd0: np.ndarray, qdd_prev: np.ndarray, q_ref: np.ndarray,
-              qd_ref: Optional[np.ndarray] = None) -> MpcSolution:
+              qd_ref: Optional[np.ndarray] = None,
+              deadline_ns: Optional[int] = None) -> MpcSolution:
         """Plan N inputs for every joint from the state x₀ at the start of the horizon.
 
         :param q0, qd0: state at the start of the horizon, (n,) [rad, rad/s].
@@ -169,6 +170,10 @@ class Mpc:
             period after x₀), (N, n) [rad].
         :param qd_ref: desired velocities at the same steps (N, n) [rad/s]; required when the
             velocity weight is > 0, otherwise ignored.
+        :param deadline_ns: ``time.perf_counter_ns()`` after which no further ADMM chunk starts
+            (a realtime planner's time budget; None: the iteration budgets alone). The joints
+            left unsolved keep their iterate for the next solve. A deadline makes the result
+            depend on the machine's speed, which a lockstep run must not.
         """
         q0, qd0, qdd_prev, q_ref, qd_ref = self._validated(q0, qd0, qdd_prev, q_ref, qd_ref)
         start = time.perf_counter_ns()
@@ -182,16 +187,17 @@ class Mpc:
         method = ['unconstrained' if s else '' for s in solved]
         for j in np.flatnonzero(~solved):
             primal[j], dual[j], solved[j], iterations[j], method[j] = self._solve_joint(
-                j, q[j], lower[j], upper[j])
+                j, q[j], lower[j], upper[j], deadline_ns)
         self._primal, self._dual, self._solved = primal, dual, solved
         plan = self.limits.clip_acceleration(self.qp.accelerations(primal))
         qdd = np.where(solved, plan, 0.0)
         elapsed_us = (time.perf_counter_ns() - start) * 1e-3
         return MpcSolution(qdd, solved.copy(), iterations, tuple(method), elapsed_us, primal.copy())
 
-    def _solve_joint(self, j: int, q: np.ndarray, lower: np.ndarray, upper: np.ndarray
-                     ) -> Tuple[np.ndarray, np.ndarray, bool, int, str]:
-        """Joint j's QP: certified previous active set, else OSQP with certified polishing."""
+    def _solve_joint(self, j: int, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                     deadline_ns: Optional[int]) -> Tuple[np.ndarray, np.ndarray, bool, int, str]:
+        """Joint j's QP: certified previous active set, else OSQP with certified polishing
+        (chunks of ADMM iterations until the budget or ``deadline_ns``)."""
         # A solution is advanced one period; an unfinished iterate is continued as it is.
         if self._solved[j]:
             x = self.qp.shift(self._primal[j], VARIABLE_BLOCKS)
@@ -210,6 +216,9 @@ class Mpc:
         solver.warm_start(x=x, y=y)
         iterations, status = 0, ''
         while iterations < budget:
+            if deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
+                status = 'out of time'
+                break
             chunk = min(self.config.polish_interval, budget - iterations) if certify else budget
             solver.update_settings(max_iter=chunk)
             result = solve_passing_interrupts(solver)

@@ -9,11 +9,15 @@ It takes the plant's throttled states, ``/joint_states_throttle`` (sensor_msgs/J
 MPC period): the node wakes at its own rate, not the plant's. Remapped to a 1 kHz
 ``/joint_states`` (a robot without a throttled topic) it works the same: it reads each
 message's stamp from its CDR bytes and decodes (and validates) only the states it plans from. In lockstep it waits for the preview of its tick
-(``peer_timeout``, then an error naming the reference topic); in realtime it plans from the newest
-tick it has the preview of and counts the ticks it skipped.
+(``peer_timeout``, then an error naming the reference topic); in realtime it takes its inputs
+newest-first (a history of one: a planner that fell behind skips to the present instead of
+working through a backlog), plans from the newest tick it has the preview of within
+``solve_budget`` of wall time (a plan that would come too late to be used is worth less than
+the previous plan advanced, fl_mpc.pipeline) and counts the ticks it skipped.
 """
 
 import sys
+import time
 from typing import Dict
 
 import numpy as np
@@ -27,7 +31,7 @@ from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import State
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
@@ -44,6 +48,10 @@ class MpcNode(Node):
         self.mode = declare(self, 'mode', 'lockstep', 'lockstep: wait for the preview of every '
                             'tick; realtime: plan from the newest tick', choices=('lockstep', 'realtime'))
         settings = planner_settings(self)
+        self.solve_budget_ns = round(1e9 * declare(
+            self, 'solve_budget', 0.5 / settings.rate, 'realtime: wall seconds a plan may take; '
+            'the joints not solved by then fall back (the previous plan advanced) and go on '
+            'from their iterate at the next tick (default half a period)', (1e-4, 1.0)))
         self.peer_timeout = declare(self, 'peer_timeout', 30.0, 'lockstep: wall seconds to wait '
                                     'for the preview of a tick', (0.01, 3600.0))
         model = nominal_model(self)
@@ -62,10 +70,10 @@ class MpcNode(Node):
         self.skipped = 0
         self.command_pub = create_publisher(self, AccelerationCommand, topics.ACCELERATION_COMMAND,
                                                  qos.LOOP)
-        self.create_subscription(JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP,
-                                 raw=True)
-        self.create_subscription(ReferencePreview, topics.REFERENCE_PREVIEW, self._on_preview,
-                                 qos.LOOP, raw=True)
+        inputs = qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP
+        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state, inputs)
+        create_subscription(self, ReferencePreview, topics.REFERENCE_PREVIEW, self._on_preview,
+                            inputs)
         self.watchdog = Watchdog(self.peer_timeout)
         self.get_logger().info(f'mpc ready: {settings.rate:g} Hz, horizon {settings.horizon}, '
                                f'|q̈_d| ≤ {settings.acceleration_limit:g} rad/s², {self.mode}')
@@ -128,7 +136,9 @@ class MpcNode(Node):
         if self.first_tick:
             self.first_tick = False
             self._publish(stamp, stamp, np.zeros(len(self.names)), PlanStatus.INITIAL, 0.0, 0)
-        command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup)
+        deadline = (time.perf_counter_ns() + self.solve_budget_ns if self.mode == 'realtime'
+                    else None)
+        command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup, deadline)
         self._publish(stamp, stamp + self.period_ns, command.qdd, command.status,
                       command.solve_time_us, command.iterations)
 

@@ -20,7 +20,8 @@ Failure handling, per joint (the joints' QPs are independent):
 
 * solved (a KKT-certified optimum, or OSQP ``solved``; see ``fl_mpc.mpc``) → the new plan,
   status SOLVED;
-* not solved within the iteration budget (or a numerical failure) → the previous plan advanced
+* not solved within the iteration budget or the time budget (realtime), or a numerical
+  failure → the previous plan advanced
   one period, padded with zero acceleration, status FALLBACK; consecutive fallbacks keep
   advancing it, for as many periods as it has steps left;
 * no previous plan left → zero acceleration, status FAILED.
@@ -94,13 +95,16 @@ class PipelinedPlanner:
         return self._committed.copy()
 
     def plan(self, t_j: float, q_j: np.ndarray, qd_j: np.ndarray,
-             reference_preview: Optional[ReferencePreview] = None) -> PlanCommand:
+             reference_preview: Optional[ReferencePreview] = None,
+             deadline_ns: Optional[int] = None) -> PlanCommand:
         """The command for [t_j + T, t_j + 2T) from the state (q_j, q̇_j) measured at t_j [s].
 
         Called once per period T (t_j increasing); the previous plan is taken to be one period old.
 
         :param reference_preview: the reference for this call (e.g. the window a reference node
             sent for t_j); default the planner's own.
+        :param deadline_ns: the solve's wall-clock deadline (``Mpc.solve``; None: none): the
+            joints not solved by then fall back as if out of iterations.
         :raises ValueError: on a non-finite or non-increasing t_j, a state of the wrong shape or
             not finite, no reference, or a preview of the wrong shape; the planner is unchanged.
         """
@@ -109,7 +113,7 @@ class PipelinedPlanner:
         q_next, qd_next = step(q_j, qd_j, self._committed, self.mpc.period)
         preview = self.reference_preview if reference_preview is None else reference_preview
         q_ref, qd_ref = self._reference(preview, t_j + self.mpc.period + self._steps)
-        solution = self.mpc.solve(q_next, qd_next, self._committed, q_ref, qd_ref)
+        solution = self.mpc.solve(q_next, qd_next, self._committed, q_ref, qd_ref, deadline_ns)
 
         # The previous plan started one period ago: advance it one step, zero at its end.
         shifted = np.vstack([self._plan[1:], np.zeros((1, self.mpc.n_joints))])

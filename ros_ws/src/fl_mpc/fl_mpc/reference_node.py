@@ -28,7 +28,7 @@ from fl_learning.node_runtime import ConfigurationError, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 from fl_mpc.preview import PreviewWindow
@@ -74,8 +74,7 @@ class ReferenceNode(Node):
         self.preview_pub = create_publisher(self, ReferencePreview, topics.REFERENCE_PREVIEW, qos.LOOP)
         self.create_subscription(JointTrajectory, topics.REFERENCE_TRAJECTORY, self._on_trajectory,
                                  qos.COMMAND_INPUT)
-        self.create_subscription(JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP,
-                                 raw=True)
+        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP)
         self.get_logger().info(f'reference ready: {task} task, preview {self.preview_points} '
                                f'points every {self.preview_period_ns * 1e-6:g} ms')
 
@@ -88,9 +87,10 @@ class ReferenceNode(Node):
             return  # a repeated or old step: the demand for it is out already
         first = stamp if self.last_stamp < 0 else self.last_stamp + self.period_ns
         self.last_stamp = stamp
-        for step in range(first, stamp + 1, self.period_ns):
-            q, qd, _ = self.reference.sample(step * 1e-9)
-            self.reference_pub.publish(self.wire.encode_reference(step, q, qd))
+        steps = range(first, stamp + 1, self.period_ns)
+        q, qd = self.reference.preview(np.array(steps) * 1e-9)   # the demands, in one evaluation
+        for step, q_step, qd_step in zip(steps, q, qd):
+            self.reference_pub.publish(self.wire.encode_reference(step, q_step, qd_step))
         if stamp % self.preview_period_ns == 0:
             window = PreviewWindow.sample(self.reference, stamp, self.preview_period_ns,
                                           self.preview_points)

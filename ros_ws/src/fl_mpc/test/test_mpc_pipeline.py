@@ -120,6 +120,27 @@ def test_iteration_limit_falls_back_to_the_shifted_plan_then_fails(iiwa_limits):
     assert (command.joint_status == PlanStatus.FAILED).all()
 
 
+def test_a_passed_deadline_falls_back_and_the_next_solve_goes_on(iiwa_limits):
+    """A realtime time budget: with the deadline already passed no ADMM iteration runs, the
+    joints that need one fall back to the shifted plan, the ones the unconstrained optimum
+    solves do not; the next solve without a deadline solves them all."""
+    config = MpcConfig(certified_active_sets=False)
+    targets = {'q': np.full(7, 1e-3)}
+    planner = PipelinedPlanner(Mpc(iiwa_limits, config),
+                               lambda times: hold(targets['q']).preview(times))
+    q, qd = np.zeros(7), np.zeros(7)
+    first = planner.plan(0.0, q, qd, deadline_ns=0)
+    assert first.status == PlanStatus.SOLVED and first.iterations == 0
+    targets['q'] = np.where(np.arange(7) < 3, 1.0, 1e-3)   # joints 1-3 saturate: OSQP needed
+    late = planner.plan(PERIOD, q, qd, deadline_ns=0)
+    assert late.iterations == 0
+    np.testing.assert_array_equal(late.joint_status,
+                                  [PlanStatus.FALLBACK] * 3 + [PlanStatus.SOLVED] * 4)
+    np.testing.assert_array_equal(late.plan[:-1, :3], first.plan[1:, :3])
+    on_time = planner.plan(2 * PERIOD, q, qd)
+    assert on_time.status == PlanStatus.SOLVED and on_time.iterations > 0
+
+
 def closed_loop_commands(limits):
     lim = limits
     reference = SinusoidalReference(lim.q_max - 0.05, np.full(7, -0.3), np.full(7, 0.5))
