@@ -7,8 +7,11 @@ fl_learning.learning). Per state that is one RNEA pass and one O(M) evaluation o
 
 Lockstep: before answering x_k it waits (``peer_timeout``) for the acceleration command and, with
 ``compensation`` on, the model version valid at t_k; a missing peer stops the node with an error
-naming it. Realtime: it answers the newest state at once with the newest acceleration command
-and model version it has, and takes both of its 1 kHz inputs newest-first (a history of one).
+naming it. Realtime: it answers the newest state at once with the newest model version it has
+and the newest acceleration command that has begun, even one whose period has ended (the MPC
+late: its plan is still the best there is) as long as it ended at most ``max_plan_age`` before the
+state; with none such it leaves the state unanswered and the plant, missing a fresh command,
+holds the arm (fl_sim.plant_node). It takes the states newest-first (a history of one).
 
 Service ``~/set_compensation`` (std_srvs/SetBool): add f, or command nominal FL (eq. 6).
 """
@@ -31,7 +34,7 @@ from fl_learning.node_runtime import Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import ModelReading, Wire
 
@@ -49,6 +52,9 @@ class ControllerNode(Node):
         self.peer_timeout = declare(self, 'peer_timeout', 30.0, 'lockstep: wall seconds to wait '
                                     'for a planned acceleration or a model version',
                                     (0.01, 3600.0))
+        self.max_plan_age_ns = round(1e9 * declare(
+            self, 'max_plan_age', 0.01, 'realtime: sim seconds an acceleration command is still '
+            'used after its period ended (none younger: no command, the plant holds)', (0.0, 1.0)))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'ControllerStatus period [sim s]',
                                                     (0.001, 10.0)))
@@ -60,12 +66,11 @@ class ControllerNode(Node):
         self.core.compensation = compensation
 
         self.rejections = RejectionCounter(self.get_logger().warning)
-        self.plans: Dict[int, Tuple[int, np.ndarray]] = {}   # valid_from -> (valid_for, q̈_d)
-        self.plan_stamps: Dict[int, int] = {}                # valid_from -> command stamp
+        self.plans: Dict[int, Tuple[int, int, np.ndarray]] = {}   # valid_from -> (valid_for,
+                                                                  # command stamp, q̈_d)
         self.versions: Dict[int, ModelReading] = {}          # valid_from -> model version
         self.states: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
         self.predict_times: List[float] = []
-        self.last_plan: Optional[Tuple[int, np.ndarray]] = None
         self.last_answered = -1
         self.version: Optional[ModelReading] = None          # in use
         self.status = ControllerStatus(mode=self.mode)
@@ -75,12 +80,13 @@ class ControllerNode(Node):
         self.status_pub = create_publisher(self, ControllerStatus, topics.CONTROLLER_STATUS,
                                                 qos.STATUS)
         self.create_service(SetBool, '~/set_compensation', self._on_set_compensation)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state,
-                                 qos.newest_only(qos.LOOP) if realtime else qos.LOOP, raw=True)
-        self.create_subscription(AccelerationCommand, topics.ACCELERATION_COMMAND, self._on_plan,
-                                 qos.LOOP, raw=True)
-        self.create_subscription(MismatchModel, topics.MISMATCH_MODEL, self._on_model,
-                                 qos.newest_only(qos.MODEL) if realtime else qos.LOOP, raw=True)
+        create_subscription(self, JointState, topics.JOINT_STATES, self._on_state,
+                            qos.newest_only(qos.LOOP) if realtime else qos.LOOP,
+                            control_path=True)
+        create_subscription(self, AccelerationCommand, topics.ACCELERATION_COMMAND, self._on_plan,
+                            qos.LOOP)
+        create_subscription(self, MismatchModel, topics.MISMATCH_MODEL, self._on_model,
+                            qos.newest_only(qos.MODEL) if realtime else qos.LOOP)
         self.watchdog = Watchdog(self.peer_timeout)
         self.get_logger().info(f'controller ready: {self.n} joints, {self.mode}, compensation '
                                f'{"on" if compensation else "off"}')
@@ -101,8 +107,7 @@ class ControllerNode(Node):
             plan = self.wire.read_plan(data)
         except InvalidInput as error:
             return self._reject(topics.ACCELERATION_COMMAND, error)
-        self.plans[plan.valid_from] = (plan.valid_for, plan.qdd)
-        self.plan_stamps[plan.valid_from] = plan.stamp
+        self.plans[plan.valid_from] = (plan.valid_for, plan.stamp, plan.qdd)
         self._answer_ready()
 
     def _on_model(self, data: bytes) -> None:
@@ -143,12 +148,16 @@ class ControllerNode(Node):
                 if self.core.compensation and version is None:
                     return self.watchdog.waiting(lambda: self._missing('model version',
                                                                        topics.MISMATCH_MODEL, stamp))
-            else:   # realtime: the newest of everything; before any plan, zero acceleration
+            else:   # realtime: the newest of everything
                 stamp = max(self.states)
-                plan = self._plan_at(stamp) or self.last_plan or (0, np.zeros(self.n))
+                plan = self._newest_plan(stamp)
                 version = self._newest_version()
+                if plan is None:
+                    self.states.clear()
+                    self.status.states_without_plan += 1
+                    return
             self.watchdog.satisfied()
-            self.last_plan, self.version = plan, version
+            self.version = version
             self._answer(stamp, plan)
 
     def _answer(self, stamp: int, plan: Tuple[int, np.ndarray]) -> None:
@@ -173,11 +182,27 @@ class ControllerNode(Node):
     def _plan_at(self, stamp: int) -> Optional[Tuple[int, np.ndarray]]:
         """(command stamp, q̈_d) of the acceleration command valid at ``stamp``, if received."""
         for valid_from in sorted(self.plans, reverse=True):
-            valid_for, qdd = self.plans[valid_from]
+            valid_for, plan_stamp, qdd = self.plans[valid_from]
             if valid_from <= stamp < valid_from + valid_for:
                 self.plans = {v: p for v, p in self.plans.items() if v >= valid_from}
-                return self.plan_stamps[valid_from], qdd
+                return plan_stamp, qdd
         return None
+
+    def _newest_plan(self, stamp: int) -> Optional[Tuple[int, np.ndarray]]:
+        """Realtime: (command stamp, q̈_d) of the newest acceleration command begun by ``stamp``
+        that ended at most ``max_plan_age`` before it (older ones are forgotten), if any."""
+        begun = [valid_from for valid_from in self.plans if valid_from <= stamp]
+        if not begun:
+            return None
+        valid_from = max(begun)
+        self.plans = {v: p for v, p in self.plans.items() if v >= valid_from}
+        valid_for, plan_stamp, qdd = self.plans[valid_from]
+        ended = valid_from + valid_for
+        if stamp - ended > self.max_plan_age_ns:
+            return None
+        if stamp >= ended:
+            self.status.commands_on_ended_plan += 1
+        return plan_stamp, qdd
 
     def _version_at(self, stamp: int) -> Optional[ModelReading]:
         """The model version valid at ``stamp``, if received (older ones are forgotten)."""

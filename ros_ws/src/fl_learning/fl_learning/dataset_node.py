@@ -32,7 +32,7 @@ from fl_learning.robot_description import nominal_model
 from fl_learning.robot_model import RobotModel
 from fl_learning.sample_window import Sample, SampleWindow, transition_values
 from fl_learning.settings import LearningSettings
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Command, Transition, TransitionPairer
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
@@ -62,11 +62,10 @@ class DatasetNode(Node):
 
         self.sample_pub = create_publisher(self, LearningSampleBatch, topics.SAMPLES, qos.LOOP)
         self.status_pub = create_publisher(self, DatasetStatus, topics.DATASET_STATUS, qos.STATUS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, qos.LOOP, raw=True)
-        self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND, self._on_command, qos.LOOP,
-                                 raw=True)
-        self.create_subscription(AppliedCommandBatch, topics.APPLIED_COMMAND, self._on_applied,
-                                 qos.LOOP, raw=True)
+        create_subscription(self, JointState, topics.JOINT_STATES, self._on_state, qos.LOOP)
+        create_subscription(self, TorqueCommand, topics.TORQUE_COMMAND, self._on_command, qos.LOOP)
+        create_subscription(self, AppliedCommandBatch, topics.APPLIED_COMMAND, self._on_applied,
+                            qos.LOOP)
         self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms, '
                                f'{window} transition(s) per sample')
 

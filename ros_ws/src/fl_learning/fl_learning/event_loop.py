@@ -10,7 +10,9 @@ Two observations about the EventsExecutor of rclpy 7.1.6 shape this class: ``spi
 return on SIGINT, so the loop spins in ``spin_once(timeout)`` slices and checks the context in
 between; and ``spin_once`` runs at most one callback, so conditions are re-checked after every
 message. Services, parameters and the ``/clock`` time source run in the same thread as the
-subscriptions, between two messages.
+subscriptions, between two messages. Messages the process's own nodes publish to each other
+without the middleware (fl_learning.intra_process) are delivered first, one per call, in the
+order they were published.
 
 A stop request (SIGINT/SIGTERM counted by :mod:`fl_learning.stop_request`) ends the loops between
 two callbacks; :func:`drain` then serves what has already arrived, so that the answer to a last
@@ -23,7 +25,7 @@ from typing import Callable, Optional, Sequence, Union
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-from fl_learning import stop_request
+from fl_learning import intra_process, stop_request
 
 SLICE = 0.1  # s: the longest the loop blocks before checking for shutdown
 QUIET = 0.1  # s: draining ends once nothing arrived for this long
@@ -40,27 +42,34 @@ class EventLoop:
             self._executor.add_node(node)
 
     def ok(self) -> bool:
-        """The context is valid and no stop was requested."""
-        return self._context.ok() and not stop_request.requested()
+        """No stop was requested and the context is valid."""
+        return not stop_request.requested() and self._context.ok()
 
     def spin_once(self, timeout: float) -> None:
         """Run at most one ready callback, waiting up to ``timeout`` seconds for one."""
         if self.ok():
+            self._serve_one(timeout)
+
+    def _serve_one(self, timeout: float) -> None:
+        """A message of the process's own nodes, else one of the middleware's events."""
+        if not intra_process.deliver():
             self._executor.spin_once(timeout_sec=max(0.0, min(timeout, SLICE)))
 
     def spin_until(self, done: Callable[[], bool], timeout: Optional[float]) -> bool:
         """Spin until ``done()``; False if ``timeout`` seconds pass first or on shutdown. A
-        timeout that has already passed still serves one ready callback: a loop that runs late
-        (the realtime plant behind its schedule) keeps taking its inputs."""
+        timeout that has already passed still serves one message of the process's nodes and one
+        ready event of the middleware: a loop that runs late (the realtime plant behind its
+        schedule) keeps taking both."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while not done():
             if not self.ok():
                 return False
             remaining = SLICE if deadline is None else deadline - time.monotonic()
             if remaining <= 0.0:
-                self.spin_once(0.0)
+                intra_process.deliver()
+                self._executor.spin_once(timeout_sec=0.0)
                 return done()
-            self.spin_once(remaining)
+            self._serve_one(remaining)
         return True
 
     def spin_for(self, seconds: float) -> None:
@@ -70,7 +79,8 @@ class EventLoop:
     def drain(self, timeout: float) -> None:
         """After a stop request: :func:`drain` with one callback per slice."""
         if self._context.ok():
-            drain(lambda seconds: self._executor.spin_once(timeout_sec=seconds), timeout)
+            drain(lambda seconds: intra_process.deliver()
+                  or self._executor.spin_once(timeout_sec=seconds), timeout)
 
     def destroy(self) -> None:
         for node in self._nodes:

@@ -6,9 +6,12 @@ controller's capacity), and the pool's result pipe is also held open by the pare
 stopped while it writes a result therefore leaves that thread waiting for the rest of the
 message for ever, and the controller never exits. The graph tests caught this.
 
-The worker runs at the lowest priority (nice 19): a fit is background work, and on a machine
-whose cores run the 1 kHz loop it must take only the time the loop leaves. ``cpus`` lets it run
-on other cores than its parent (whose process may be pinned to one).
+The worker runs at the lowest priority by default (nice 19): a fit is background work, and on a
+machine whose cores run the 1 kHz loop at the default policy it must take only the time the loop
+leaves. Where the loop and the planner run at real-time priorities (fl_sim.graph, realtime) no
+niceness can take time from them, and nice 19 would leave a fit only the crumbs of the other
+background work (the learner's updates): ``niceness`` 0 lets it share with them. ``cpus`` lets it
+run on other cores than its parent (whose process may be pinned to one).
 
 Here a daemon thread carries each call to the worker and its result back over a socket pair that
 only the worker holds the other end of. A dead worker is an end of file for the thread, never a
@@ -30,7 +33,7 @@ from multiprocessing.connection import Connection
 from typing import Collection, Optional
 
 _PR_SET_PDEATHSIG = 1
-NICE = 19   # the worker's niceness: the lowest priority
+NICE = 19   # the worker's default niceness: the lowest priority
 
 
 class WorkerDied(RuntimeError):
@@ -44,7 +47,7 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def _serve(connection: Connection, cpus: Optional[Collection[int]]) -> None:
+def _serve(connection: Connection, cpus: Optional[Collection[int]], niceness: int) -> None:
     """Worker loop: run each call received, send back ``(True, result)`` or ``(False, error)``.
 
     SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group): the parent decides
@@ -52,7 +55,8 @@ def _serve(connection: Connection, cpus: Optional[Collection[int]]) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
-    os.nice(NICE)
+    with contextlib.suppress(PermissionError):   # below its parent's: privileged
+        os.setpriority(os.PRIO_PROCESS, 0, niceness)
     if cpus:
         with contextlib.suppress(OSError):   # not all of them allowed here: the parent's then
             os.sched_setaffinity(0, cpus)
@@ -75,13 +79,18 @@ class FitWorker(Executor):
     """An executor of one spawned worker process, one call at a time in submission order.
 
     :param cpus: the CPUs the worker may run on (None: its parent's).
-    :raises ValueError: if ``cpus`` names no CPU of this machine.
+    :param niceness: the worker's niceness (0 … 19; the module docstring); one below the
+        parent's needs the privilege to raise priorities, without which it keeps the parent's.
+    :raises ValueError: if ``cpus`` names no CPU of this machine, or ``niceness`` is out of range.
     """
 
-    def __init__(self, cpus: Optional[Collection[int]] = None) -> None:
+    def __init__(self, cpus: Optional[Collection[int]] = None, niceness: int = NICE) -> None:
         if cpus is not None and not set(cpus) & set(range(os.cpu_count() or 1)):
             raise ValueError(f'no CPU of this machine among {sorted(cpus)}')
+        if not 0 <= niceness <= NICE:
+            raise ValueError(f'niceness must be in [0, {NICE}], got {niceness}')
         self._cpus = None if cpus is None else sorted(cpus)
+        self._niceness = niceness
         self._context = multiprocessing.get_context('spawn')
         self._lock = threading.Lock()
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
@@ -92,8 +101,9 @@ class FitWorker(Executor):
 
     def _start(self) -> None:
         self._connection, child = self._context.Pipe()
-        self._process = self._context.Process(target=_serve, args=(child, self._cpus),
-                                              name='fit-worker', daemon=True)
+        self._process = self._context.Process(
+            target=_serve, args=(child, self._cpus, self._niceness), name='fit-worker',
+            daemon=True)
         self._process.start()
         child.close()
         self.spawned += 1

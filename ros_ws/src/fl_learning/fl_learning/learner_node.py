@@ -28,7 +28,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from fl_learning import qos, topics
 from fl_learning.conversions import time_msg, to_field
-from fl_learning.fit_worker import FitWorker
+from fl_learning.fit_worker import NICE, FitWorker
 from fl_learning.gp import OnlineLearner
 from fl_learning.gp.learner import CHANGE_RESPONSES
 from fl_learning.learning import ModelVersion
@@ -37,7 +37,7 @@ from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
 from fl_learning.settings import SPARSE_CAPACITY, LearningSettings, build_learner
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
 
@@ -58,6 +58,9 @@ class LearnerNode(Node):
                          choices=('process', 'thread'))
         fit_cpus = declare(self, 'fit_cpus', [], "CPUs the fit worker process may run on "
                            "(empty: the learner's)", (0, 1023), array_type=int)
+        fit_niceness = declare(self, 'fit_niceness', NICE, 'niceness of the fit worker process '
+                               '(19: only what the rest leaves; 0 where the loop and the MPC run '
+                               'at real-time priorities)', (0, NICE))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'LearnerStatus period [sim s]', (0.001, 10.0)))
         self.model = nominal_model(self)
@@ -75,10 +78,10 @@ class LearnerNode(Node):
                 raise ConfigurationError(f'model_file has {loaded.n_joints} joints, the robot '
                                          f'{self.model.n}')
         try:
-            self.fit_executor = (FitWorker(fit_cpus or None) if worker == 'process'
+            self.fit_executor = (FitWorker(fit_cpus or None, fit_niceness) if worker == 'process'
                                  else ThreadPoolExecutor(1))
         except ValueError as error:
-            raise ConfigurationError(f'fit_cpus: {error}') from error
+            raise ConfigurationError(f'fit worker: {error}') from error
         lockstep = self.mode == 'lockstep'
         try:
             self.core = build_learner(self.model, settings, self.fit_executor, blocking=lockstep,
@@ -100,8 +103,7 @@ class LearnerNode(Node):
         self.create_service(SetBool, '~/set_learning', self._on_set_learning)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(Trigger, '~/save_model', self._on_save)
-        self.create_subscription(LearningSampleBatch, topics.SAMPLES, self._on_samples, qos.LOOP,
-                                 raw=True)
+        create_subscription(self, LearningSampleBatch, topics.SAMPLES, self._on_samples, qos.LOOP)
         for version in self.core.ready():   # version 0: nothing learned, or the loaded model
             self._publish(version)
         learner = self.core.learner

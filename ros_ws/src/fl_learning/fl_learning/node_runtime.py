@@ -26,6 +26,7 @@ sample published even when the stop comes right after the plant's last step.
 """
 
 import gc
+import os
 import time
 from typing import Callable, Dict, List, Optional, Sequence
 
@@ -34,7 +35,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from fl_learning import stop_request
+from fl_learning import intra_process, stop_request
 from fl_learning.event_loop import EventLoop
 
 CHECK_PERIOD = 0.1   # s, wall clock
@@ -42,6 +43,15 @@ TWIN_CHECK_PERIOD = 1.0  # s, wall clock
 # rmw_dds_common's name of an endpoint's node until discovery has told which node it is.
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 DRAIN_TIMEOUT = 1.0  # s: the longest a stopping process serves what has arrived
+#: Environment variable: 0 keeps every subscription on the middleware (no intra-process
+#: delivery; for comparisons, ``./scripts/bench graph``).
+INTRA_PROCESS = 'FL_INTRA_PROCESS'
+#: Environment variables: the CPUs (comma-separated) and SCHED_FIFO priority (1-99) of the
+#: thread that runs the process's callbacks, applied once its nodes are made. Only that thread:
+#: the middleware's threads, made before, keep the process's CPUs, so that a message from
+#: another process is taken while the loop's thread computes (pinned with it, it waited up to
+#: the scheduler's slice, ~3 ms, behind it). Set by fl_graph (fl_sim.graph.process_cpus).
+LOOP_CPUS, LOOP_PRIORITY = 'FL_LOOP_CPUS', 'FL_LOOP_PRIORITY'
 
 
 class ConfigurationError(ValueError):
@@ -132,7 +142,12 @@ class _Runtime:
     """The process's event loop over its nodes, and the periodic checks between callbacks."""
 
     def __init__(self, nodes: Sequence[Node]) -> None:
+        self.nodes = list(nodes)
         self.loop = EventLoop(nodes)
+        self.logger = rclpy.logging.get_logger('fl')
+        if os.environ.get(INTRA_PROCESS, '1') != '0':
+            for pair in intra_process.bind(self.nodes):
+                self.logger.info(f'{pair}: taken from its publisher in this process')
         self.checks = [n.check for n in nodes if hasattr(n, 'check')]
         self.twins = [TwinPublishers(n) for n in nodes]
         self.next_check = self.next_twin_check = time.monotonic()
@@ -145,12 +160,16 @@ class _Runtime:
             self.next_check = now + CHECK_PERIOD
             for check in self.checks:
                 check()
+            for pair in intra_process.check(self.nodes):
+                self.logger.warning(f'{pair}: a publisher in another process appeared; taken '
+                                    'through the middleware from now on')
         if now >= self.next_twin_check:
             self.next_twin_check = now + TWIN_CHECK_PERIOD
             for twin in self.twins:
                 twin.check()
 
     def run(self, schedule: Optional[Callable[[EventLoop, Callable[[], None]], int]]) -> int:
+        _schedule_this_thread(self.logger)
         gc.freeze()
         try:
             status = 0
@@ -163,6 +182,21 @@ class _Runtime:
             return status
         finally:
             self.loop.destroy()
+
+
+def _schedule_this_thread(logger) -> None:
+    """Apply :data:`LOOP_CPUS` and :data:`LOOP_PRIORITY` to the calling thread (Linux: the
+    calls with pid 0 concern the calling thread only); a priority the system refuses is warned
+    about, and the thread keeps the default policy."""
+    cpus, priority = os.environ.get(LOOP_CPUS), os.environ.get(LOOP_PRIORITY)
+    if cpus:
+        os.sched_setaffinity(0, {int(cpu) for cpu in cpus.split(',')})
+    if priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except OSError as error:
+            logger.warning(f'real-time priority {priority} refused ({error}): the loop runs at '
+                           'the default priority')
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None) -> int:

@@ -1,4 +1,4 @@
-"""EventLoop: a wait whose timeout has already passed still serves a ready callback."""
+"""EventLoop: a late wait still serves what is ready; local deliveries, control path first."""
 
 import time
 
@@ -6,7 +6,7 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from fl_learning import qos
+from fl_learning import intra_process, qos
 from fl_learning.event_loop import EventLoop
 
 
@@ -27,6 +27,55 @@ def test_a_late_wait_still_takes_a_message_that_has_arrived():
         assert [m.data for m in received] == ['x']
         assert not loop.spin_until(lambda: len(received) > 1, timeout=0.0)   # nothing else came
         loop.destroy()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_a_late_wait_takes_a_local_message_and_a_middleware_one():
+    """Behind schedule, one wait serves one message of the process's own nodes and one from the
+    middleware: a loop that keeps overrunning still takes what other processes send."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('event_loop_probe', context=context)
+        received = []
+        node.create_subscription(String, 'remote', received.append, qos.LOOP)
+        remote = node.create_publisher(String, 'remote', qos.LOOP)
+        local = intra_process.create_publisher(node, String, 'local', qos.LOOP)
+        intra_process.create_subscription(node, String, 'local', received.append, qos.LOOP)
+        assert intra_process.bind([node]) == ['event_loop_probe: /local']
+        loop = EventLoop(node)
+        remote.publish(String(data='from the middleware'))
+        time.sleep(0.5)
+        local.publish(String(data='local'))
+        assert any(loop.spin_until(lambda: len(received) == 2, timeout=0.0) for _ in range(10))
+        assert received[0].data == 'local' and received[1].data == 'from the middleware'
+        loop.destroy()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_control_path_messages_are_delivered_first():
+    """Queued in the order side, control, side, control: the control-path subscription's two
+    come first, each subscription's in publication order."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('event_loop_probe', context=context)
+        order = []
+        side = intra_process.create_publisher(node, String, 'side', qos.LOOP)
+        control = intra_process.create_publisher(node, String, 'control', qos.LOOP)
+        intra_process.create_subscription(node, String, 'side', order.append, qos.LOOP)
+        intra_process.create_subscription(node, String, 'control', order.append, qos.LOOP,
+                                          control_path=True)
+        assert len(intra_process.bind([node])) == 2
+        for publisher, data in ((side, 's1'), (control, 'c1'), (side, 's2'), (control, 'c2')):
+            publisher.publish(String(data=data))
+        while intra_process.deliver():
+            pass
+        assert [m.data for m in order] == ['c1', 'c2', 's1', 's2']
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

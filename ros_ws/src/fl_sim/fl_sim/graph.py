@@ -40,9 +40,10 @@ from std_srvs.srv import Trigger
 
 from fl_learning import qos, stop_request, topics
 from fl_learning.conversions import stamp_ns
+from fl_learning.node_runtime import LOOP_CPUS, LOOP_PRIORITY
 from fl_mpc.reference import SinusoidalReference
 from fl_sim.composition import task_start
-from fl_sim.processes import NodeProcess, ros_arguments
+from fl_sim.processes import NodeProcess, realtime_permitted, ros_arguments
 
 NODES = ('plant', 'controller', 'dataset', 'reference', 'recorder', 'learner', 'mpc')
 EXECUTABLES = {'recorder': ('fl_sim', 'recorder'), 'controller': ('fl_learning', 'controller'),
@@ -69,16 +70,36 @@ BESIDE = ('learner', 'mpc')
 #: SCHED_FIFO priorities (where the system permits): the MPC's short plans must not wait behind
 #: the learner's updates on their CPU (a plan published 1-5 ms late in 1 of 10 ticks without
 #: it, bench graph), and in realtime the loop keeps its wall-clock schedule ahead of everything.
+#: The realtime loop process's other threads (the middleware's) sit between the two: a plan or a
+#: model version from another process is taken at once on either CPU, ahead of the learner and
+#: the fits, without preempting the loop's thread (at the default policy they waited up to a
+#: scheduler slice behind the learner on its CPU: plans used up to 10 ms late, the arm swinging).
 MPC_PRIORITY = 20
-LOOP_PRIORITY = 30
+LOOP_MIDDLEWARE_PRIORITY = 25
+REALTIME_LOOP_PRIORITY = 30
 
 
 def process_priority(group: Sequence[str], mode: str) -> Optional[int]:
     """The real-time priority of a process of ``group``'s nodes (None: the default policy)."""
     if 'plant' in group and mode == 'realtime':
-        return LOOP_PRIORITY
+        return REALTIME_LOOP_PRIORITY
     if 'mpc' in group and not set(group) & set(LOOP):
         return MPC_PRIORITY
+    return None
+
+
+#: The learner's niceness in realtime: its updates yield to the hyperparameter fits it starts
+#: (fl_learning.fit_worker, nice 0 there), which at equal shares took 2-12 s of a 20 s run on
+#: this machine, the learner learning at its initial hyperparameters until then; a fit's model
+#: replaces the one the updates built meanwhile (and catches up on the samples they lag behind).
+REALTIME_LEARNER_NICENESS = 5
+
+
+def process_niceness(group: Sequence[str], mode: str) -> Optional[int]:
+    """The niceness of a process of ``group``'s nodes at the default policy (None: 0); only
+    where the loop and the MPC can run above it (realtime_permitted)."""
+    if 'learner' in group and mode == 'realtime' and realtime_permitted():
+        return REALTIME_LEARNER_NICENESS
     return None
 
 
@@ -89,8 +110,8 @@ def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
     Why: a message that wakes a process lets the kernel run that process on the waking one's
     CPU, and the loop's process then waits for a solve or an update to finish. Measured here
     (``bench graph``), a publish to the MPC's process cost ~1.1 ms unpinned and ~80 µs pinned.
-    The hyperparameter fits' worker runs at the lowest priority on every CPU
-    (fl_learning.fit_worker): it takes the time the two processes leave.
+    The hyperparameter fits' worker runs on every CPU at the lowest priority, in realtime at the
+    learner's (fl_learning.fit_worker): it takes the time the two processes leave.
     """
     if cpu_count < 2:
         return None
@@ -182,6 +203,8 @@ def node_parameters(options: GraphOptions) -> Dict[str, Dict[str, object]]:
         parameters['learner'] = {**common, **mode, 'gp': options.gp}
         if options.pin:
             parameters['learner']['fit_cpus'] = list(range(os.cpu_count() or 1))
+            if options.mode == 'realtime' and realtime_permitted():   # the loop and the MPC
+                parameters['learner']['fit_niceness'] = 0                # above it (priorities)
     if options.record is not None:
         parameters['recorder'] = {'output': str(options.record), 'topics': list(topics.GRAPH_TOPICS)}
     for node, values in options.parameters.items():
@@ -213,6 +236,7 @@ class Graph:
                                                     qos_profile=qos_profile_system_default)
         self.processes: Dict[str, NodeProcess] = {}
         self.wiring = {**WIRING, **(LEARNER_WIRING if options.gp != 'none' else {})}
+        self.groups: List[Tuple[str, ...]] = []   # the nodes of each process started
         self.warned_priority = False
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -242,11 +266,21 @@ class Graph:
             package, executable = 'fl_sim', 'container'
             arguments = [*group, *arguments]
         label = '+'.join(group)
+        self.groups.append(tuple(group))
         pin = self.options.pin
         cpus = process_cpus(group, os.cpu_count() or 1) if pin else None
         priority = process_priority(group, self.options.mode) if pin else None
+        if cpus is not None and set(group) & set(LOOP):
+            # the loop's thread alone; its middleware threads stay free to take messages from
+            # the other processes while it computes (fl_learning.node_runtime.LOOP_CPUS)
+            env[LOOP_CPUS] = ','.join(str(cpu) for cpu in sorted(cpus))
+            if priority is not None:
+                env[LOOP_PRIORITY] = str(priority)
+                priority = LOOP_MIDDLEWARE_PRIORITY
+            cpus = None
+        niceness = process_niceness(group, self.options.mode) if pin else None
         process = NodeProcess(package, executable, self.run_dir / 'logs' / f'{label}.log',
-                              arguments, env, cpus, priority).start()
+                              arguments, env, cpus, priority, niceness).start()
         self.processes[label] = process
         if priority is not None and not process.realtime() and not self.warned_priority:
             self.warned_priority = True
@@ -261,13 +295,16 @@ class Graph:
         return None
 
     def wired(self) -> List[str]:
-        """Missing endpoints, as 'topic: publisher/subscriber node' lines (empty: all there)."""
+        """Missing endpoints, as 'topic: publisher/subscriber node' lines (empty: all there). A
+        subscriber in its publishers' process takes the topic from them directly
+        (fl_learning.intra_process): it has no endpoint on the graph, and is there with them."""
         missing = []
         for topic, (publishers, subscribers) in self.wiring.items():
             offered = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
             taken = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
             missing += [f'{topic}: publisher {n}' for n in publishers if n not in offered]
-            missing += [f'{topic}: subscriber {n}' for n in subscribers if n not in taken]
+            missing += [f'{topic}: subscriber {n}' for n in subscribers if n not in taken
+                        and not any({n, *publishers} <= set(group) for group in self.groups)]
         if self.options.record is not None:  # the recorder takes every topic that has a publisher
             log = next(process.log() for label, process in self.processes.items()
                        if 'recorder' in label.split('+'))

@@ -49,7 +49,7 @@ from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_model import RobotModel
-from fl_learning.taps import create_publisher
+from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
 from fl_learning.wire import Wire
@@ -123,9 +123,9 @@ class PlantNode(Node):
         self.status_pub = create_publisher(self, PlantStatus, topics.PLANT_STATUS, qos.STATUS)
         create_publisher(self, String, topics.ROBOT_DESCRIPTION, qos.LATCHED).publish(
             String(data=self.nominal_urdf))
-        self.command_sub = self.create_subscription(
-            TorqueCommand, topics.TORQUE_COMMAND, self._on_command,
-            qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP, raw=True)
+        create_subscription(self, TorqueCommand, topics.TORQUE_COMMAND, self._on_command,
+                            qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP,
+                            control_path=True)
         self.create_service(Trigger, '~/start', self._on_start)
         self.watchdog = Watchdog(self.command_timeout)
 
@@ -300,10 +300,10 @@ class PlantNode(Node):
             self.status.holding = why is not None
             self._step(tau, command_stamp, fresh)
             tick += period
-            if time.monotonic() > tick:   # the period overran: the next step starts at once
-                self.status.deadline_misses += 1
-                continue
+            self.status.deadline_misses += time.monotonic() > tick   # the next step starts late
             between()
+            # until the next step: the work beside the control path and the other processes'
+            # messages; after an overrun still one of each (fl_learning.event_loop)
             loop.spin_until(lambda: time.monotonic() >= tick, tick - time.monotonic())
         if loop.ok():
             self._publish_state()

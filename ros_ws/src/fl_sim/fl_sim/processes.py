@@ -55,12 +55,25 @@ def _parameter_literal(value: object) -> str:
     return repr(value)
 
 
+def realtime_permitted() -> bool:
+    """Whether this process may start others at a real-time priority (SCHED_FIFO): tried on
+    itself, then put back as it was."""
+    policy, parameters = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, policy, parameters)
+    return True
+
+
 @dataclass
 class NodeProcess:
     """One node executable running as its own process, its output captured in ``log_path``;
     on the CPUs ``cpus`` and, where the system permits, at the real-time priority ``priority``
-    (SCHED_FIFO, 1-99) if given, as ``taskset`` and ``chrt`` would start it: every thread it
-    makes inherits both. Whether the priority took: :meth:`realtime`."""
+    (SCHED_FIFO, 1-99) if given, or else at ``niceness`` if given, as ``taskset``, ``chrt`` and
+    ``nice`` would start it: every thread it makes inherits them. Whether the priority took:
+    :meth:`realtime`."""
 
     package: str
     executable: str
@@ -69,6 +82,7 @@ class NodeProcess:
     env: Optional[Dict[str, str]] = None
     cpus: Optional[Collection[int]] = None
     priority: Optional[int] = None
+    niceness: Optional[int] = None
     popen: Optional[subprocess.Popen] = None
 
     @property
@@ -94,6 +108,8 @@ class NodeProcess:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
             except OSError:   # not permitted here: the default policy (realtime() says so)
                 pass
+        elif self.niceness is not None:
+            os.nice(self.niceness)
 
     def realtime(self) -> bool:
         """The process runs at a real-time priority (it was asked for one and got it)."""

@@ -63,10 +63,16 @@ class Run:
     mismatch_torque: np.ndarray   # (K, n) (M − M̂) q̈ + (η − η̂) + τ_f, true [N m]
     payload_attached: np.ndarray  # (K,) bool, False where no ground truth
     qdd_desired: np.ndarray       # (K, n) q̈_d of the torque command [rad/s²]
+    tau_command: np.ndarray       # (K, n) τ of the torque command answering x_k [N m]
+    tau_applied: np.ndarray       # (K, n) τ the plant applied over step k (/joint_states of k+1) [N m]
+    command_age: np.ndarray       # (K,) t_k − the stamp of the state the applied command answers [s];
+                                  # NaN on a step without its report or on the safe hold command
+    held: np.ndarray              # (K,) bool: the plant applied its safe hold command over step k
     compensation: np.ndarray      # (K, n) GP compensation f of the torque command [N m]
     qdd_gramian: np.ndarray       # (K, n) q̈_g of the usable samples, at their window's end [rad/s²]
     sample_window: int            # transitions per learning sample (the dataset's sample_window)
     unusable_samples: Mapping[str, int]  # reason -> count of samples marked unusable
+    effort_limit: np.ndarray      # (n,) the nominal model's effort limits [N m]
     tip_frame: str
     tip_reference: np.ndarray     # (K, 3) FK(q_d) of the nominal model [m]
     tip_true: np.ndarray          # (K, 3) FK(q_true) of the nominal model [m]
@@ -105,6 +111,10 @@ _FINAL_FIELDS = {
 
 def _stamp_ns(message: object) -> int:
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def _command_stamp_ns(message: object) -> int:
+    return message.command_stamp.sec * 1_000_000_000 + message.command_stamp.nanosec
 
 
 def _next_stamp_ns(message: object) -> int:
@@ -266,6 +276,11 @@ def load_run(path: PathLike) -> Run:
         raise BagError(f'{SAMPLES} has samples over windows of {windows.min()} to {windows.max()} '
                        'steps; expected one window length >= 1')
     reference = joints(REFERENCE, 'position')
+    applied = topics[APPLIED_COMMAND]
+    held = np.array([message.hold for _, _, message in applied], dtype=bool)
+    command_age = np.where(held, np.nan, np.array(
+        [_stamp_ns(message) - _command_stamp_ns(message) for _, _, message in applied],
+        dtype=float) * 1e-9)
     model = _nominal_model(topics[ROBOT_DESCRIPTION])
     statistics = info.recorder_statistics()
     log_times = [log_time for log_time, _, _ in topics[JOINT_STATES]]
@@ -276,10 +291,17 @@ def load_run(path: PathLike) -> Run:
         q_true=truth['position'], qdd_mean=truth['qdd_mean'], qdd_start=truth['qdd_start'],
         mismatch_torque=truth['mismatch_torque'], payload_attached=attached == 1,
         qdd_desired=joints(TORQUE_COMMAND, 'qdd_desired'),
+        tau_command=joints(TORQUE_COMMAND, 'effort'),
+        tau_applied=np.vstack([joints(JOINT_STATES, 'effort')[1:], np.full((1, len(grid.joints)),
+                                                                           np.nan)]),
+        command_age=grid.place(command_age, steps[APPLIED_COMMAND]),
+        held=grid.place(held.astype(float), steps[APPLIED_COMMAND]) == 1,
         compensation=joints(TORQUE_COMMAND, 'compensation'),
         qdd_gramian=grid.place(gramian, sample_ends[usable]),
         sample_window=int(windows[0]) if windows.size else 1,
         unusable_samples=dict(zip(reasons.tolist(), counts.tolist())),
+        effort_limit=model.limits.effort[_columns(ROBOT_DESCRIPTION, model.joint_names,
+                                                  grid.joints)],
         tip_frame=model.tip_frame, tip_reference=_tip_positions(model, reference),
         tip_true=_tip_positions(model, truth['position']),
         learner=_series(topics[LEARNER_STATUS], _LEARNER_SERIES),

@@ -8,8 +8,8 @@ layout is :mod:`fl_sim.bag`.
 
 A topic whose publishers are all in the recorder's own process (a container with the 1 kHz
 loop's nodes) is recorded inside its publishers instead, as rosbag2 records high-rate topics
-(fl_learning.taps): each publish hands its bytes to the recorder directly, with no reader, no
-delivery and no callback. Should a publisher in another process appear on such a topic, the
+(fl_learning.intra_process): each publish hands its bytes to the recorder directly, with no
+reader, no delivery and no callback. Should a publisher in another process appear on such a topic, the
 topic is recorded through a subscription from then on (a few messages around the switch may be
 recorded twice; the log says so).
 
@@ -20,7 +20,9 @@ message-lost event, logged at the end and stored in the bag's ``fl_sim.recorder`
 On SIGINT/SIGTERM the recorder stops discovering, takes what the middleware still holds (until
 ``drain_timeout`` or a second signal), then writes the statistics, the summary and the footer.
 After SIGKILL every chunk closed so far is readable (chunks close at ``chunk_size`` bytes or every
-``flush_period`` seconds).
+``flush_period`` seconds). A full chunk is compressed and written by the bag writer's own thread
+(fl_sim.bag.writer, ``background``): the thread that records, the 1 kHz loop's where the recorder
+taps its publishers, only seals it.
 
     ros_ws/install/fl_sim/lib/fl_sim/recorder --ros-args -p output:=run.mcap
 """
@@ -33,7 +35,7 @@ from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
-from fl_learning import stop_request, taps
+from fl_learning import intra_process, stop_request
 from fl_learning.event_loop import drain
 from fl_learning.node_runtime import ConfigurationError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -185,7 +187,8 @@ class _Recorded:
     single_publisher: bool = True
     last_sequence: Optional[int] = None
     subscription: Optional[Subscription] = None
-    tapped: List[Tuple[taps.TappedPublisher, taps.Tap]] = field(default_factory=list)
+    tapped: List[Tuple[intra_process.LocalPublisher, intra_process.Tap]] = field(
+        default_factory=list)
 
 
 # rclpy passes message info to callbacks whose signature takes two arguments.
@@ -204,7 +207,7 @@ class RecorderNode(Node):
         self.config.output.parent.mkdir(parents=True, exist_ok=True)
         try:
             self.bag = BagWriter(self.config.output, chunk_size=self.config.chunk_size,
-                                 compression=self.config.compression)
+                                 compression=self.config.compression, background=True)
         except OSError as error:
             raise ConfigurationError(f'cannot create {self.config.output}: {error}') from error
         self.recorded: Dict[str, _Recorded] = {}
@@ -218,7 +221,7 @@ class RecorderNode(Node):
         self._finished = False
         self._discovery = self.create_timer(self.config.discovery_period, self.discover)
         if self.config.flush_period > 0:
-            self.create_timer(self.config.flush_period, self.bag.flush)
+            self.create_timer(self.config.flush_period, self.bag.close_chunk)
         self.discover()
 
     @property
@@ -267,7 +270,7 @@ class RecorderNode(Node):
         channel_id = self.bag.add_topic(topic, type_name, offers, _type_hash(publishers[0]))
         recorded = _Recorded(channel_id, TopicStatistics(), message_type, qos)
         self.recorded[topic] = recorded
-        local = taps.local_publishers(topic)
+        local = intra_process.local_publishers(topic)
         if len(local) == len(publishers):
             for publisher in local:
                 tap = self._tap(recorded)
@@ -297,7 +300,7 @@ class RecorderNode(Node):
                                   'a subscription from now on (a few messages around the switch '
                                   'may be in the bag twice)')
 
-    def _tap(self, recorded: _Recorded) -> taps.Tap:
+    def _tap(self, recorded: _Recorded) -> intra_process.Tap:
         """Write each message a local publisher publishes (serialized if it is an object). It
         runs in the publisher's callback: a failure to write is logged, never raised there."""
         write, stats, channel_id = self.bag.write, recorded.stats, recorded.channel_id

@@ -23,6 +23,7 @@ RECOVERY_WINDOW = 0.5     # [s] moving RMS of the recovery test
 RECOVERY_FACTOR = 2.0     # recovered: moving RMS stays ≤ this × the pre-event level ...
 RECOVERY_TARGET = 5.0     # [s] ... from at most this long after the event
 MPC_STATUS = ('SOLVED', 'FALLBACK', 'FAILED', 'INITIAL')
+COMMANDS_AFTER = 0.5      # [s] the start of a run not counted in the command figures
 
 
 def rms(x: np.ndarray, axis: Optional[int] = 0) -> np.ndarray:
@@ -198,6 +199,34 @@ def _learner(run: Run) -> Optional[dict]:
             'update_time_us_p99_max': _max_abs(run.learner['update_time_us_p99'][learning])}
 
 
+#: [s] a command answering a state at most this old counts as fresh in realtime (the state of
+#: its step or one of the two before, at 1 kHz)
+FRESH_AGE = 2e-3
+#: [N m] the applied torque equals the command's (saturated at the effort limits) to this
+EFFORT_MATCH = 1e-9
+
+
+def _commands(run: Run, after: float) -> dict:
+    """Which command the plant applied over each step from ``after`` [s] of the run on (the
+    first steps of a realtime run are the graph starting): the share of steps with a command
+    answering a state at most FRESH_AGE old whose torque (saturated) is the torque the plant
+    reports having applied, the share held, and the commands' ages [ms]."""
+    rows = np.flatnonzero((run.t >= run.t[0] + after) & (np.arange(run.t.size) < run.steps))
+    age = run.command_age[rows]
+    answered = np.rint(age / run.period)                     # steps back to the state answered
+    source = rows - np.nan_to_num(answered, nan=-1).astype(int)
+    valid = np.isfinite(age) & (source >= 0) & (source <= rows)
+    effort = run.effort_limit
+    command = np.full((rows.size, len(run.joint_names)), np.nan)
+    command[valid] = np.clip(run.tau_command[source[valid]], -effort, effort)
+    matches = valid & (np.abs(command - run.tau_applied[rows]) <= EFFORT_MATCH).all(axis=1)
+    steps = max(rows.size, 1)
+    return {'from_s': after, 'steps': int(rows.size),
+            'fresh_fraction': float((matches & (age <= FRESH_AGE + 1e-12)).sum() / steps),
+            'held_fraction': float(run.held[rows].sum() / steps),
+            'age_ms': _spread(age[np.isfinite(age)] * 1e3, (50, 99))}
+
+
 def _mpc(run: Run) -> dict:
     """Plans by status, and solve time [µs] and iterations of the plans that ran the solver
     (every status but INITIAL)."""
@@ -341,5 +370,6 @@ def analyze(run: Run, last_seconds: float = 5.0,
         'tracking': _tracking(run, last), 'cartesian': _cartesian(run, last),
         'gramian': _gramian(run), 'fl': _fl(run, last), 'compensation': _compensation(run, last),
         'learner': _learner(run), 'mpc': _mpc(run), 'timing': _timing(run),
+        'commands': _commands(run, COMMANDS_AFTER),
         'events': {name: _step_response(run, time) for name, time in events.items()},
     })

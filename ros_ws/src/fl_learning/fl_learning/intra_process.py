@@ -1,0 +1,174 @@
+"""Delivery between the nodes of one process without the middleware, as rclcpp's intra-process
+communication does; rclpy has none.
+
+In rclpy a reader in the publisher's process still costs a delivery by the middleware, an
+executor event and its dispatch per message, and every publish pays for each such reader
+(``./scripts/bench graph``): in the 1 kHz loop's process that is most of the messaging cost.
+Here the graph's nodes create their publishers and subscriptions through this module:
+
+* :func:`create_publisher` makes an rclpy publisher and registers it for the process. Its
+  ``publish`` goes to the middleware (for readers in other processes, tools, late joiners) and to
+  the *taps* added to it: callables that take the message (the serialized bytes a node
+  publishes, or a message object), in the publisher's thread, before ``publish`` returns. A
+  recorder in the process writes through a tap (rosbag2 records high-rate topics inside their
+  publishers' process).
+* :func:`create_subscription` makes an rclpy subscription too, so a node works anywhere. When
+  the process's nodes are all made, :func:`bind` looks at each: if every publisher of its topic
+  is in this process, the subscription is replaced by taps on those publishers that queue each
+  message for it (at most its QoS depth: a newest-only subscription keeps one), and the process's
+  event loop (fl_learning.event_loop) delivers the queue in publication order between the
+  middleware's events, the messages of subscriptions made ``control_path`` first: the state a
+  controller answers and the command a plant applies do not wait behind the work the same state
+  starts beside them (a reference tick, a batch of samples, a recording), which then runs in
+  the time the loop has left before its next step. A node never runs inside another's publish, so a loop of nodes (state →
+  command → state) cannot recurse. Should a publisher in another process appear on such a topic
+  (:func:`check`, between callbacks), the subscription goes back to the middleware (a few
+  messages around the switch may then arrive twice; the nodes take a message of a stamp once).
+"""
+
+import collections
+import weakref
+from typing import Any, Callable, Deque, Dict, List, Tuple
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+Tap = Callable[[Any], None]
+"""Takes a published message: serialized bytes, or a message object."""
+
+_PUBLISHERS: Dict[str, 'weakref.WeakSet[LocalPublisher]'] = {}
+_SUBSCRIPTIONS: 'weakref.WeakKeyDictionary[Node, List[LocalSubscription]]' = \
+    weakref.WeakKeyDictionary()   # alive while their node is
+_READY: Deque['LocalSubscription'] = collections.deque()   # one entry per message queued
+_CONTROL_PATH_READY: Deque['LocalSubscription'] = collections.deque()   # of these, served first
+
+
+class LocalPublisher:
+    """An rclpy publisher whose messages also go to the taps added to it (module docstring)."""
+
+    def __init__(self, node: Node, publisher) -> None:
+        self.publisher = publisher
+        self.node_name = node.get_name()
+        self._taps: List[Tap] = []
+        self.local_readers = 0   # local subscriptions bound to it
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def get_subscription_count(self) -> int:
+        """Readers: those the middleware matched, and the subscriptions of this process bound
+        to it (recorder taps are not readers)."""
+        return self.publisher.get_subscription_count() + self.local_readers
+
+    def publish(self, message: Any) -> None:
+        """Publish ``message`` (a message or its serialized bytes), then hand it to the taps."""
+        self.publisher.publish(message)
+        for tap in self._taps:
+            tap(message)
+
+    def add_tap(self, tap: Tap) -> None:
+        self._taps.append(tap)
+
+    def remove_tap(self, tap: Tap) -> None:
+        self._taps.remove(tap)
+
+
+def create_publisher(node: Node, message_type: type, topic: str, qos: QoSProfile) -> LocalPublisher:
+    """``node.create_publisher``, registered for the taps and subscriptions of this process."""
+    publisher = LocalPublisher(node, node.create_publisher(message_type, topic, qos))
+    _PUBLISHERS.setdefault(publisher.topic_name, weakref.WeakSet()).add(publisher)
+    return publisher
+
+
+def local_publishers(topic: str) -> List[LocalPublisher]:
+    """The publishers of the (fully qualified) ``topic`` made in this process and still alive."""
+    return list(_PUBLISHERS.get(topic, ()))
+
+
+class LocalSubscription:
+    """A raw subscription that takes its messages from the publishers of its process when
+    every publisher of its topic is there (module docstring)."""
+
+    def __init__(self, node: Node, message_type: type, topic: str,
+                 callback: Callable[[bytes], None], qos: QoSProfile, control_path: bool) -> None:
+        self.node, self.message_type, self.callback, self.qos = node, message_type, callback, qos
+        self.ready = _CONTROL_PATH_READY if control_path else _READY
+        self.subscription = node.create_subscription(message_type, topic, callback, qos, raw=True)
+        self.topic = self.subscription.topic_name
+        self.pending: Deque[Any] = collections.deque(maxlen=qos.depth)
+        self.bound: List[Tuple[LocalPublisher, Tap]] = []
+
+    def bind(self) -> bool:
+        """Take the topic from its publishers in this process if every publisher is here."""
+        publishers = local_publishers(self.topic)
+        if self.bound or not publishers or self.node.count_publishers(self.topic) != len(publishers):
+            return False
+        for publisher in publishers:
+            publisher.add_tap(self._queue)
+            publisher.local_readers += 1
+            self.bound.append((publisher, self._queue))
+        self.node.destroy_subscription(self.subscription)
+        self.subscription = None
+        return True
+
+    def unbind(self) -> None:
+        """Back to the middleware (a publisher in another process appeared)."""
+        self.subscription = self.node.create_subscription(self.message_type, self.topic,
+                                                          self.callback, self.qos, raw=True)
+        for publisher, tap in self.bound:
+            publisher.remove_tap(tap)
+            publisher.local_readers -= 1
+        self.bound = []
+
+    def _queue(self, message: Any) -> None:
+        self.pending.append(message)
+        self.ready.append(self)
+
+
+def create_subscription(node: Node, message_type: type, topic: str,
+                        callback: Callable[[bytes], None], qos: QoSProfile,
+                        control_path: bool = False) -> LocalSubscription:
+    """A raw subscription of ``node`` (``callback`` takes the serialized bytes) that :func:`bind`
+    may serve from the publishers of this process; ``control_path``: served before the others
+    (module docstring)."""
+    subscription = LocalSubscription(node, message_type, topic, callback, qos, control_path)
+    _SUBSCRIPTIONS.setdefault(node, []).append(subscription)
+    return subscription
+
+
+def bind(nodes: List[Node]) -> List[str]:
+    """Serve the subscriptions of ``nodes`` whose topics are published only in this process
+    from their publishers; 'node: topic' for each."""
+    return [f'{s.node.get_name()}: {s.topic}' for node in nodes
+            for s in _SUBSCRIPTIONS.get(node, []) if s.bind()]
+
+
+def check(nodes: List[Node]) -> List[str]:
+    """Subscriptions of ``nodes`` bound to local publishers whose topic has gained a publisher
+    elsewhere go back to the middleware; 'node: topic' for each."""
+    moved = []
+    for node in nodes:
+        for subscription in _SUBSCRIPTIONS.get(node, []):
+            count = len(subscription.bound)
+            if count and node.count_publishers(subscription.topic) > count:
+                subscription.unbind()
+                moved.append(f'{node.get_name()}: {subscription.topic}')
+    return moved
+
+
+def deliver() -> bool:
+    """Run the callback of the oldest message queued in this process for a control-path
+    subscription, else of the oldest queued for another; False if none is."""
+    for ready in (_CONTROL_PATH_READY, _READY):
+        while ready:
+            subscription = ready.popleft()
+            if subscription.pending:   # a newest-only subscription may have dropped older ones
+                subscription.callback(subscription.pending.popleft())
+                return True
+    return False
+
+
+def queued() -> bool:
+    """A message is queued for a subscription of this process."""
+    return bool(_CONTROL_PATH_READY or _READY)
