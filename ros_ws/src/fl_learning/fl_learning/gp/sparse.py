@@ -601,8 +601,8 @@ def _add_point(x, k, h, unexplained, signal, jitter, min_pivot, inputs, active, 
 @numba.njit(cache=True)
 def _pending_column(triangles, matrix, left, right, slot, out):
     """Column ``slot`` of every A_j (P for ``matrix`` 0, C for 1) plus its pending terms
-    Σ_t l_t,j r_t,jᵀ (left, right (terms, n, m)), read through row ``slot`` of the
-    symmetric sum."""
+    Σ_t l_t,j r_t,jᵀ (left, right (terms, n, m)); the terms' part is read as their row
+    ``slot`` (contiguous; their sum is symmetric)."""
     n, m = out.shape
     start = _row_start(slot, m)
     for j in range(n):
