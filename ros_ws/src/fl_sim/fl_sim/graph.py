@@ -126,9 +126,10 @@ LAYOUTS = {
 DEFAULT_LAYOUT = 'loop'
 
 
-# [s] to discover another graph's publishers before starting this one (1.3-2.1 s measured beside
-# a running graph on 2 cores)
-DISCOVERY_WAIT = 2.0
+# [s] to discover another graph's publishers before starting this one: a participant that misses
+# the other's first announcements meets it at its next periodic one, 3 s apart in Fast DDS by
+# default (0.2-3.0 s measured on 2 cores)
+DISCOVERY_WAIT = 3.5
 
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without; the learner's
 # only when it runs.
