@@ -287,8 +287,9 @@ def gentle_task() -> dict:
 
 def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
     """max_command_age 0 and no wait for the answer (command_deadline 0): a command can answer
-    only an earlier state, never the current one, so every step runs on the safe hold command,
-    is counted as held, recorded as such, and the log says so."""
+    only an earlier state, never the current one, so every step but the first (the clock starts
+    once x_0 is answered) runs on the safe hold command, is counted as held, recorded as such,
+    and the log says so."""
     result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none',
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
                                     progress=False, parameters={'reference': gentle_task(),
@@ -298,8 +299,9 @@ def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
     applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
     assert read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped == 0
     assert len(applied) == result.plant_status.steps == 1000
-    assert all(a.hold and not a.fresh for a in applied)
-    assert result.plant_status.steps_held == 1000
+    assert applied[0].fresh and not applied[0].hold
+    assert all(a.hold and not a.fresh for a in applied[1:])
+    assert result.plant_status.steps_held == 999
     log = next(path for label, path in result.logs.items() if 'plant' in label.split('+'))
     assert 'applying the safe hold command' in log.read_text()
 

@@ -10,8 +10,9 @@ Lockstep: before answering x_k it waits (``peer_timeout``) for the acceleration 
 naming it. Realtime: it answers the newest state at once with the newest model version it has
 and the newest acceleration command that has begun, even one whose period has ended (the MPC
 late: its plan is still the best there is) as long as it ended at most ``max_plan_age`` before the
-state; with none such it leaves the state unanswered and the plant, missing a fresh command,
-holds the arm (fl_sim.plant_node). It takes the states newest-first (a history of one).
+state; with none such it answers no state until one comes (the newest then) and the plant,
+missing a fresh command, holds the arm (fl_sim.plant_node). It takes the states newest-first (a
+history of one).
 
 Service ``~/set_compensation`` (std_srvs/SetBool): add f, or command nominal FL (eq. 6).
 """
@@ -72,6 +73,7 @@ class ControllerNode(Node):
         self.states: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
         self.predict_times: List[float] = []
         self.last_answered = -1
+        self.unplanned = -1                                  # realtime: last state without plan
         self.version: Optional[ModelReading] = None          # in use
         self.status = ControllerStatus(mode=self.mode)
 
@@ -82,7 +84,7 @@ class ControllerNode(Node):
         self.create_service(SetBool, '~/set_compensation', self._on_set_compensation)
         create_subscription(self, JointState, topics.JOINT_STATES, self._on_state,
                             qos.newest_only(qos.LOOP) if realtime else qos.LOOP,
-                            control_path=True)
+                            control_path=realtime)
         create_subscription(self, AccelerationCommand, topics.ACCELERATION_COMMAND, self._on_plan,
                             qos.LOOP)
         create_subscription(self, MismatchModel, topics.MISMATCH_MODEL, self._on_model,
@@ -152,9 +154,11 @@ class ControllerNode(Node):
                 stamp = max(self.states)
                 plan = self._newest_plan(stamp)
                 version = self._newest_version()
-                if plan is None:
-                    self.states.clear()
-                    self.status.states_without_plan += 1
+                if plan is None:   # kept, newest only, for a plan that may still come
+                    self.states = {stamp: self.states[stamp]}
+                    if stamp != self.unplanned:
+                        self.unplanned = stamp
+                        self.status.states_without_plan += 1
                     return
             self.watchdog.satisfied()
             self.version = version

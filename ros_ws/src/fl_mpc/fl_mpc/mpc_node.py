@@ -133,12 +133,14 @@ class MpcNode(Node):
         self.skipped += sum(1 for s in self.ticks if s < stamp)
         self.ticks = {s: d for s, d in self.ticks.items() if s > stamp}
         self.previews = {s: w for s, w in self.previews.items() if s > stamp}
+        # The first solve starts cold and has no deadline; its plan goes out with the initial
+        # input, so that a controller answering x_0 has the next period's plan as well.
+        deadline = (time.perf_counter_ns() + self.solve_budget_ns
+                    if self.mode == 'realtime' and not self.first_tick else None)
+        command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup, deadline)
         if self.first_tick:
             self.first_tick = False
             self._publish(stamp, stamp, np.zeros(len(self.names)), PlanStatus.INITIAL, 0.0, 0)
-        deadline = (time.perf_counter_ns() + self.solve_budget_ns if self.mode == 'realtime'
-                    else None)
-        command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup, deadline)
         self._publish(stamp, stamp + self.period_ns, command.qdd, command.status,
                       command.solve_time_us, command.iterations)
 

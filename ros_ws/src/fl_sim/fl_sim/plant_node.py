@@ -17,7 +17,8 @@ Modes:
   controller that does not answer within ``command_timeout`` (wall seconds) stops the plant with
   an error naming the topic and its publishers (exit status 1).
 * ``realtime``: one step per wall period, the wall clock kept: a period that overran is made up
-  by the next steps starting at once (counted as deadline misses). At tick k the plant
+  by the next steps starting at once (counted as deadline misses). The clock starts once the
+  command answering x_0 has arrived (within ``command_timeout``). At tick k the plant
   publishes x_k, waits until ``command_deadline`` into the period for the command answering
   it, and otherwise applies the newest one it has (counted as late); it takes its commands
   newest first (a history of one). The nodes sharing its process are served inside its
@@ -125,7 +126,7 @@ class PlantNode(Node):
             String(data=self.nominal_urdf))
         create_subscription(self, TorqueCommand, topics.TORQUE_COMMAND, self._on_command,
                             qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP,
-                            control_path=True)
+                            control_path=self.mode == 'realtime')
         self.create_service(Trigger, '~/start', self._on_start)
         self.watchdog = Watchdog(self.command_timeout)
 
@@ -276,13 +277,25 @@ class PlantNode(Node):
         if not loop.ok():
             return 0
         self.stepping = True
+        # A primed start: the clock starts once x_0 is answered (the controller answers with a
+        # plan only, so the MPC has planned from x_0), not with a loop still starting up.
+        self._publish_state()
+        if not loop.spin_until(lambda: self.latest is not None, self.command_timeout):
+            if loop.ok():
+                self.get_logger().error(f'{self._missing_command()} within '
+                                        f'{self.command_timeout:g} s of the start')
+                return 1
+            return 0
         self.get_logger().info('stepping (realtime)')
         self.wall_start = time.monotonic()
         period = self.period_ns * 1e-9
         tick = time.monotonic()
+        published = True   # x_0
         while loop.ok() and not self._done():
             stamp = self.plant.k * self.period_ns
-            self._publish_state()
+            if not published:
+                self._publish_state()
+            published = False
             deadline = max(tick, time.monotonic()) + self.command_deadline * period
             loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
                             deadline - time.monotonic())
