@@ -1,10 +1,10 @@
 """The paper's experiment and beyond, end to end (``scripts/experiment``).
 
-Every scenario runs the whole graph in lockstep on the paper's task (joints 1-6 sinusoids,
-joint 7 at rest; 20 % parameter deviation; viscous + Coulomb + Stribeck friction) with the same
-seed, recorded to its own MCAP bag; each bag is analysed from the bag alone (fl_sim.run_metrics);
-``runs/<timestamp>/`` gets the bags, ``metrics.json``, the figures and ``report.md`` with the
-targets checked. ``--readme`` replaces the README's generated results section.
+Every scenario runs the whole graph (in lockstep, but for the realtime one) on the paper's task
+(joints 1-6 sinusoids, joint 7 at rest; 20 % parameter deviation; viscous + Coulomb + Stribeck
+friction) with the same seed, recorded to its own MCAP bag; each bag is analysed from the bag
+alone (fl_sim.run_metrics); ``runs/<timestamp>/`` gets the bags, ``metrics.json``, the figures
+and ``report.md`` with the targets checked. ``--readme`` replaces the README's generated results section.
 """
 
 import argparse
@@ -33,6 +33,7 @@ class Scenario:
     description: str
     gp: str                                     # the learner's model: sparse | exact | none
     parameters: Dict[str, Dict[str, object]] = field(default_factory=dict)
+    mode: str = 'lockstep'                      # the graph's: lockstep | realtime
 
 
 PINGPONG_SECONDS = 3.0     # the ping-pong ceiling measured before each scenario [s]
@@ -53,7 +54,7 @@ def exact_stride(duration: float) -> int:
 
 
 def scenarios(duration: float) -> Dict[str, Scenario]:
-    """The five scenarios; the payload is attached at 60 % of the run."""
+    """The six scenarios; the payload is attached at 60 % of the run."""
     attach = attach_time(duration)
     stride = exact_stride(duration)
     return {s.name: s for s in (
@@ -70,6 +71,8 @@ def scenarios(duration: float) -> Dict[str, Scenario]:
                  'sparse', {'plant': {'encoder_noise_position': NOISE_POSITION,
                                       'encoder_noise_velocity': NOISE_VELOCITY},
                             'dataset': {'sample_window': NOISE_SAMPLE_WINDOW}}),
+        Scenario('realtime', 'gp on the wall clock: the plant steps at 1 kHz of real time, the '
+                 'other nodes answer the newest input they have', 'sparse', mode='realtime'),
     )}
 
 
@@ -79,9 +82,10 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
     """Run, record and analyse one scenario, after ``ceiling_seconds`` of ping-pong; its
     metrics (with the graph's own figures). ``check_domain``: GraphOptions.check_domain."""
     bag = out / f'{scenario.name}.mcap'
-    options = GraphOptions(duration=duration, layout=layout, gp=scenario.gp, seed=seed, record=bag,
-                           parameters=scenario.parameters, run_dir=out / 'logs' / scenario.name,
-                           progress=True, check_domain=check_domain)
+    options = GraphOptions(duration=duration, mode=scenario.mode, layout=layout, gp=scenario.gp,
+                           seed=seed, record=bag, parameters=scenario.parameters,
+                           run_dir=out / 'logs' / scenario.name, progress=True,
+                           check_domain=check_domain)
     print(f'experiment: {scenario.name}: {scenario.description}', flush=True)
     started = time.monotonic()
     ceiling = pingpong.measure(ceiling_seconds)
@@ -92,7 +96,8 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
     metrics = analyze(run, last)
     figures = write_plots(run, metrics, out / 'figures' / scenario.name)
     metrics['scenario'] = {'name': scenario.name, 'description': scenario.description,
-                           'gp': scenario.gp, 'parameters': scenario.parameters, 'seed': seed}
+                           'gp': scenario.gp, 'parameters': scenario.parameters, 'seed': seed,
+                           'mode': scenario.mode}
     metrics['graph'] = {'layout': layout, 'finished': time.strftime('%Y-%m-%d %H:%M'),
                         'wall_s': result.wall_time, 'sim_s': result.sim_time,
                         'real_time_factor': result.real_time_factor,

@@ -7,14 +7,17 @@ from fl_sim.report import (README_BEGIN, README_END, cpu_bound, pingpong_ratio, 
 
 
 def metrics(rms, relative_error=0.05, rtf=0.5, late=0, recorder_drops=0, dataset=None, event=None,
-            graph=None):
+            graph=None, mode='lockstep', wall=20.0, fresh=1.0, held=0.0):
     return {
+        'scenario': {'mode': mode},
         'graph': graph or {},
+        'commands': {'fresh_fraction': fresh, 'held_fraction': held, 'age_ms': {'p99': 1.0}},
         'joints': ['j1', 'j2', 'j3'],
         'tracking': {'moving': [True, True, False], 'true': {'last': {'rms_rad': rms}}},
         'compensation': {'last': {'relative_error': relative_error}},
         'events': {} if event is None else {'payload_attached': event},
         'timing': {'real_time_factor': rtf, 'period_s': 0.001, 'plant': {'commands_late': late},
+                   'wall_duration_s': wall, 'sim_duration_s': 20.0,
                    'recorder': {'drops_total': recorder_drops},
                    'dataset': {'drops': dataset or {}}},
     }
@@ -46,11 +49,33 @@ def test_payload_recovery_and_real_time_factor():
 
 def test_targets_of_scenarios_not_run_are_listed_as_not_run():
     found = by_name({'nominal': metrics([1, 1, 1])})
-    assert [t.met for t in found.values()] == [None, None, None, False, True]   # RTF 0.5
+    assert [t.met for t in found.values()] == [None, None, None, False, True] + [None] * 4
     assert found['tracking'].measured == 'needs scenario gp and nominal'
     assert found['payload recovery'].measured == 'needs scenario payload'
     no_step = by_name({'payload': metrics([1, 1, 1])})['payload recovery']
     assert no_step.met is False and no_step.measured == 'no payload step in the bag'
+
+
+def test_realtime_targets_and_the_lockstep_ones_apart():
+    """The realtime scenario has its own targets, its tracking against lockstep nominal FL's;
+    its real-time factor and late commands are not the lockstep targets'."""
+    results = {'nominal': metrics([1.0, 1.0, 1.0], rtf=1.1),
+               'realtime': metrics([0.1, 0.19, 5.0], rtf=0.99, late=40, mode='realtime',
+                                   wall=20.1, fresh=0.995, held=0.002)}
+    found = by_name(results)
+    assert found['lockstep real-time factor'].met and found['late or dropped messages'].met
+    assert [found[name].met for name in ('realtime: wall time of the plant\'s steps',
+                                         'realtime: steps applying a command that answers a '
+                                         'state ≤ 2 ms old', 'realtime: steps held',
+                                         'realtime tracking')] == [True] * 4
+    assert 'worst 19.0 % (j2)' in found['realtime tracking'].measured
+    for change, name in (({'wall': 20.3}, 'realtime: wall time of the plant\'s steps'),
+                         ({'fresh': 0.98}, 'realtime: steps applying a command that answers a '
+                                           'state ≤ 2 ms old'),
+                         ({'held': 0.02}, 'realtime: steps held'),
+                         ({'rms': [0.1, 0.21, 5.0]}, 'realtime tracking')):
+        options = {'rms': [0.1, 0.19, 5.0], 'mode': 'realtime', **change}
+        assert by_name({**results, 'realtime': metrics(**options)})[name].met is False
 
 
 def test_the_real_time_factor_is_put_against_the_ping_pong_ceiling_and_the_cpu_bound():
