@@ -7,16 +7,17 @@ executor event and its dispatch per message, and every publish pays for each suc
 Here the graph's nodes create their publishers and subscriptions through this module:
 
 * :func:`create_publisher` makes an rclpy publisher and registers it for the process. Its
-  ``publish`` goes to the middleware (for readers in other processes, tools, late joiners) and to
-  the *taps* added to it: callables that take the message (the serialized bytes a node
+  ``publish`` goes to the middleware (for readers in other processes, tools, late joiners; a
+  transient-local publisher keeps its last ``depth`` for the subscriptions bound later here,
+  too) and to the *taps* added to it: callables that take the message (the serialized bytes a node
   publishes, or a message object), in the publisher's thread, before ``publish`` returns. A
   recorder in the process writes through a tap (rosbag2 records high-rate topics inside their
   publishers' process).
 * :func:`create_subscription` makes an rclpy subscription too, so a node works anywhere. When
   the process's nodes are all made, :func:`bind` looks at each: if every publisher of its topic
-  is in this process, the subscription is replaced by taps on those publishers that queue each
-  message for it (at most its QoS depth: a newest-only subscription keeps one), and the process's
-  event loop (fl_learning.event_loop) delivers the queue in publication order between the
+  is in this process, the subscription is replaced by taps on those publishers (after what a
+  transient-local one kept) that queue each message for it (at most its QoS depth: a
+  newest-only subscription keeps one), and the process's event loop (fl_learning.event_loop) delivers the queue in publication order between the
   middleware's events, the messages of subscriptions made ``control_path`` first: in realtime
   the state a controller answers and the command a plant applies do not wait behind the work the
   same state starts beside them (a reference tick, a batch of samples), which then runs in the
@@ -30,10 +31,10 @@ Here the graph's nodes create their publishers and subscriptions through this mo
 
 import collections
 import weakref
-from typing import Any, Callable, Deque, Dict, List, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Tuple
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 
 Tap = Callable[[Any], None]
 """Takes a published message: serialized bytes, or a message object."""
@@ -48,11 +49,16 @@ _CONTROL_PATH_READY: Deque['LocalSubscription'] = collections.deque()   # of the
 class LocalPublisher:
     """An rclpy publisher whose messages also go to the taps added to it (module docstring)."""
 
-    def __init__(self, node: Node, publisher) -> None:
+    def __init__(self, node: Node, publisher, qos: QoSProfile) -> None:
         self.publisher = publisher
         self.node_name = node.get_name()
         self._taps: List[Tap] = []
         self.local_readers = 0   # local subscriptions bound to it
+        # A late joiner reads what a transient-local publisher has published (its last
+        # ``depth``): kept here too, for the subscriptions bound to it later.
+        self.kept: Optional[Deque[Any]] = (collections.deque(maxlen=qos.depth)
+                                           if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                           else None)
 
     @property
     def topic_name(self) -> str:
@@ -66,6 +72,8 @@ class LocalPublisher:
     def publish(self, message: Any) -> None:
         """Publish ``message`` (a message or its serialized bytes), then hand it to the taps."""
         self.publisher.publish(message)
+        if self.kept is not None:
+            self.kept.append(message)
         for tap in self._taps:
             tap(message)
 
@@ -78,7 +86,7 @@ class LocalPublisher:
 
 def create_publisher(node: Node, message_type: type, topic: str, qos: QoSProfile) -> LocalPublisher:
     """``node.create_publisher``, registered for the taps and subscriptions of this process."""
-    publisher = LocalPublisher(node, node.create_publisher(message_type, topic, qos))
+    publisher = LocalPublisher(node, node.create_publisher(message_type, topic, qos), qos)
     _PUBLISHERS.setdefault(publisher.topic_name, weakref.WeakSet()).add(publisher)
     return publisher
 
@@ -106,7 +114,9 @@ class LocalSubscription:
         publishers = local_publishers(self.topic)
         if self.bound or not publishers or self.node.count_publishers(self.topic) != len(publishers):
             return False
-        for publisher in publishers:
+        for publisher in publishers:   # what the middleware's reader may not have delivered yet
+            for message in publisher.kept or ():
+                self._queue(message)
             publisher.add_tap(self._queue)
             publisher.local_readers += 1
             self.bound.append((publisher, self._queue))

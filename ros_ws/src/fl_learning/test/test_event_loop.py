@@ -1,4 +1,5 @@
-"""EventLoop: a late wait still serves what is ready; local deliveries, control path first."""
+"""EventLoop: a late wait still serves what is ready; local deliveries, control path first, a
+transient-local publisher's history to a subscription bound after it was published."""
 
 import time
 
@@ -76,6 +77,31 @@ def test_control_path_messages_are_delivered_first():
         while intra_process.deliver():
             pass
         assert [m.data for m in order] == ['c1', 'c2', 's1', 's2']
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_a_subscription_bound_late_gets_what_a_transient_local_publisher_kept():
+    """Published before the subscription is bound (the learner's version 0 before the nodes of
+    its process are all made): the bound subscription still receives the publisher's last
+    ``depth``, as a late joiner of a transient-local writer does through the middleware."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('event_loop_probe', context=context)
+        received = []
+        kept = intra_process.create_publisher(node, String, 'kept', qos.LATCHED)
+        volatile = intra_process.create_publisher(node, String, 'volatile', qos.STATUS)
+        for data in ('first', 'second'):   # depth 1: the newest is kept
+            kept.publish(String(data=data))
+            volatile.publish(String(data=data))
+        intra_process.create_subscription(node, String, 'kept', received.append, qos.LATCHED)
+        intra_process.create_subscription(node, String, 'volatile', received.append, qos.STATUS)
+        assert len(intra_process.bind([node])) == 2
+        while intra_process.deliver():
+            pass
+        assert [m.data for m in received] == ['second']
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
