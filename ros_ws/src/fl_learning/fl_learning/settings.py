@@ -42,18 +42,21 @@ class LearningSettings:
       samples since the change was worse than nominal FL on most arms with the payload
       scenario's payload (README, *Across arms, with a payload*: gp-replace); without a payload
       the two do the same;
-    * a model version every 50 ms, used 10 ms after its last sample (fl_learning.learning):
+    * a model version every 10 ms, used 10 ms after its last sample (fl_learning.learning):
       the learner runs in another process beside the 1 kHz loop, and a version (86 kB at the
-      sparse GP's size) per step would be a message per step. On four arms the worst joint's
-      median ratio was the same with versions every 1, 20 and 50 ms (per-arm spread dominated),
-      and 50 ms keeps the version traffic and the bags small.
+      sparse GP's size) per step would be a message per step. On eight arms (seeds 0-7) the
+      worst joint's median ratio was 0.079 with a version every step, 0.068 every 10 ms, 0.081
+      every 20 ms, 0.095 every 25 ms and 0.21 every 50 ms (arms within 10 %: 6, 7, 5, 5, 1 of
+      8); the delay mattered less (0.078 at 10 ms with a 2 ms delay). A version every 10 ms
+      costs the graph about 0.4 CPU-s per sim second more than one every 50 ms (the model's
+      traffic, its reading and its recording) and makes the bags about twice as large.
     """
 
     gp: str = 'sparse'               # sparse (bounded cost) | exact (the paper's GP) | none
     capacity: int = 0                # most GP points (0: SPARSE_CAPACITY, or the exact GP's default)
     forgetting_rate: float = SparseConfig.forgetting_rate      # δ of the sparse GP [1 / sample]
     novelty_threshold: float = 1e-3  # the sparse GP adds x when max_j γ_j / σ_f,j² exceeds it
-    model_period: float = 0.05       # between model versions P [s]
+    model_period: float = 0.01       # between model versions P [s]
     model_delay: float = 0.01        # from a version's last sample to its first use D [s]
     stride: int = 4                  # learn from every stride-th sample
     rate: float = 1000.0             # plant steps per sim second [Hz]
