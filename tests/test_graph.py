@@ -118,11 +118,13 @@ def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
     assert got['/fl/learner_status'][-1].hyperparameter_fits == 1
     compensation = np.array([c.compensation for c in got['/fl/torque_command']])
     assert np.abs(compensation[:2]).max() == 0.0 and np.abs(compensation[-1]).max() > 0.1
-    # a model version every 50 ms, each command naming the one valid at its state
+    # a model version every model_period, each command naming the one valid at its state
+    period = round(LearningSettings().model_period * 1000)
+    delay = round(LearningSettings().model_delay * 1000)
     versions = got['/fl/mismatch_model']
-    assert [v.version for v in versions] == list(range(STEPS // 50 + 1))
+    assert [v.version for v in versions] == list(range(STEPS // period + 1))
     assert [c.model_version for c in got['/fl/torque_command']] == \
-        [max(0, (k - 10) // 50) for k in range(STEPS + 1)]
+        [max(0, (k - delay) // period) for k in range(STEPS + 1)]
 
 
 def test_same_seed_gives_the_same_joint_states_bit_for_bit_in_any_layout(runs):
