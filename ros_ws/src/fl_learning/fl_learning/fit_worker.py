@@ -10,8 +10,9 @@ The worker runs at the lowest priority by default (nice 19): a fit is background
 machine whose cores run the 1 kHz loop at the default policy it must take only the time the loop
 leaves. Where the loop and the planner run at real-time priorities (fl_sim.graph, realtime) no
 niceness can take time from them, and nice 19 would leave a fit only the crumbs of the other
-background work (the learner's updates): ``niceness`` 0 lets it share with them. ``cpus`` lets it
-run on other cores than its parent (whose process may be pinned to one).
+background work (the learner's updates): ``niceness`` 0 puts it level with them or, as fl_graph
+runs the learner (niceness 5), above them. ``cpus`` lets it run on other cores than its parent
+(whose process may be pinned to one).
 
 Here a daemon thread carries each call to the worker and its result back over a socket pair that
 only the worker holds the other end of. A dead worker is an end of file for the thread, never a

@@ -110,8 +110,9 @@ def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
     Why: a message that wakes a process lets the kernel run that process on the waking one's
     CPU, and the loop's process then waits for a solve or an update to finish. Measured here
     (``bench graph``), a publish to the MPC's process cost ~1.1 ms unpinned and ~80 µs pinned.
-    The hyperparameter fits' worker runs on every CPU at the lowest priority, in realtime at the
-    learner's (fl_learning.fit_worker): it takes the time the two processes leave.
+    The hyperparameter fits' worker runs on every CPU at the lowest priority, in realtime at
+    niceness 0, above the learner (REALTIME_LEARNER_NICENESS; fl_learning.fit_worker): it takes
+    the time the two processes leave.
     """
     if cpu_count < 2:
         return None
