@@ -8,6 +8,7 @@ import io
 import os
 import random
 import struct
+import threading
 from collections import Counter
 
 import lz4.frame
@@ -380,3 +381,29 @@ def test_a_failed_background_chunk_is_raised_and_the_bag_ends_before_it(tmp_path
     assert path.read_bytes() == good
     info = read_info(path)
     assert not info.finished and info.message_count == 50
+
+
+def test_the_chunk_closer_leaves_the_real_time_policy_of_the_thread_that_made_it(tmp_path):
+    policies = {}
+
+    def make_and_fill():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        except OSError:
+            return
+        bag = BagWriter(tmp_path / 'rt.mcap', chunk_size=2000, background=True)
+        channel = bag.add_topic('/joint_states', TOPICS['/joint_states'])
+        for k in range(100):
+            bag.write(channel, T0 + k, payload('/joint_states', k))
+        bag.flush()
+        closer, = (t for t in threading.enumerate() if t.name == 'bag-chunks')
+        policies.update(maker=os.sched_getscheduler(0),
+                        closer=os.sched_getscheduler(closer.native_id))
+        bag.close()
+
+    maker = threading.Thread(target=make_and_fill)
+    maker.start()
+    maker.join()
+    if not policies:
+        pytest.skip('SCHED_FIFO is not permitted here')
+    assert policies == {'maker': os.SCHED_FIFO, 'closer': os.SCHED_OTHER}

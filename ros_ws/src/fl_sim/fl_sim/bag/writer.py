@@ -219,6 +219,7 @@ class _ChunkCloser:
             raise OSError(f'the bag could not be written: {self._failure}') from self._failure
 
     def _run(self) -> None:
+        _leave_real_time_policy()
         while True:
             sealed = self._sealed.get()
             try:
@@ -231,3 +232,11 @@ class _ChunkCloser:
                 self._failure = error
             finally:
                 self._sealed.task_done()
+
+
+def _leave_real_time_policy() -> None:
+    """Put the calling thread at the default policy (Linux: pid 0 is the calling thread). A
+    thread inherits its creator's policy: in a real-time loop process the chunk closer would
+    otherwise compress at a SCHED_FIFO priority above the MPC's. Lowering needs no privilege."""
+    if hasattr(os, 'sched_getscheduler') and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
