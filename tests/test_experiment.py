@@ -1,6 +1,8 @@
 """scripts/experiment end to end (issue 7): each scenario runs as the whole graph, is recorded,
 analysed from its bag alone, and the report states every target."""
 
+import contextlib
+import io
 import json
 
 import pytest
@@ -18,9 +20,11 @@ PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 @pytest.fixture(scope='module')
 def run(module_domain, tmp_path_factory):
     out = tmp_path_factory.mktemp('experiment') / 'run'
-    code = experiment.main(['--scenarios', *SCENARIOS, '--duration', str(SECONDS),
-                            '--last', '0.5', '--out', str(out)])
-    assert code == 0
+    errors = io.StringIO()
+    with contextlib.redirect_stderr(errors):
+        code = experiment.main(['--scenarios', *SCENARIOS, '--duration', str(SECONDS),
+                                '--last', '0.5', '--out', str(out)])
+    assert code == 0, errors.getvalue()[-2000:]
     return out, json.loads((out / 'metrics.json').read_text())
 
 
