@@ -19,6 +19,8 @@ source "$_fl_root/ros_ws/install/setup.bash"
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 # Discovery stays on this machine unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+# Fast DDS's profile for this project (fl_sim.discovery: participants announced every 0.5 s)
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$_fl_root/ros_ws/install/fl_sim/share/fl_sim/config/fastdds_profiles.xml}
 # One BLAS thread per process: the graph runs several processes on few cores, small matrices gain
 # nothing from threads (a GP likelihood evaluation measured 25x slower with 2 threads here), and
 # results must not depend on the thread count (lockstep determinism).

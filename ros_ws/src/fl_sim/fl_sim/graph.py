@@ -42,6 +42,7 @@ from fl_learning import qos, stop_request, topics
 from fl_learning.conversions import stamp_ns
 from fl_learning.node_runtime import LOOP_CPUS, LOOP_PRIORITY
 from fl_mpc.reference import SinusoidalReference
+from fl_sim import discovery
 from fl_sim.composition import task_start
 from fl_sim.processes import NodeProcess, realtime_permitted, ros_arguments
 
@@ -128,9 +129,9 @@ DEFAULT_LAYOUT = 'loop'
 
 
 # [s] to discover another graph's publishers before starting this one: a participant that misses
-# the other's first announcements meets it at its next periodic one, 3 s apart in Fast DDS by
-# default (0.2-3.0 s measured on 2 cores)
-DISCOVERY_WAIT = 3.5
+# the other's first announcements meets it at its next periodic one (fl_sim.discovery): two
+# periods and a margin for the endpoints that follow (at most 0.67 s measured on 2 cores)
+DISCOVERY_WAIT = 2.0 * discovery.ANNOUNCEMENT_PERIOD + 0.2
 
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without; the learner's
 # only when it runs.
@@ -385,6 +386,7 @@ def run_graph(options: GraphOptions) -> GraphResult:
     groups = [tuple(n for n in group if n not in absent) for group in LAYOUTS[options.layout]]
     groups = [group for group in groups if group]
     wall_timeout = options.wall_timeout or 20.0 * options.duration + 120.0
+    discovery.use_project_profiles()
     with stop_request.counting() as stopped:
         return _run(options, Graph(options, stopped), params_file, groups, wall_timeout)
 
