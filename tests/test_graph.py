@@ -1,4 +1,4 @@
-"""The whole graph as real processes over real DDS (issue 6, "must show").
+"""The whole graph as real processes over real DDS in lockstep (issue 6, "must show").
 
 Two lockstep runs of the same seed, one process per node and the default layout (the 1 kHz loop
 in one process, recorded inside its publishers; the learner and the MPC beside it), recorded;
@@ -7,14 +7,9 @@ the in-process composition of the same modules with the same settings. A short f
 that determinism covers the fit worker too.
 """
 
-import contextlib
 import dataclasses
 import math
-import os
-import re
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,14 +17,12 @@ import numpy as np
 import pytest
 
 from fl_learning.settings import LearningSettings
-from fl_mpc.reference import SinusoidalReference
 from fl_msgs.msg import AccelerationCommand
 from fl_sim.bag import read_info, read_topics
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import DEFAULT_LAYOUT, GraphOptions, run_graph
-from fl_sim.processes import child_pids
-from fl_sim.recorded_run import BATCHES
 from support import python_script
+from support.bags import messages, stamp
 from support.malformed import JOINTS, MALFORMED
 
 pytestmark = pytest.mark.ros
@@ -49,17 +42,6 @@ def lockstep(tmp: Path, name: str, layout: str, seconds: float = SECONDS, nodes:
 
 def raw(bag: Path, topic: str) -> list:
     return [data for _, _, data in read_topics(bag, [topic], lambda data, _: data)[topic]]
-
-
-def messages(bag: Path, *topics: str) -> dict:
-    """Each topic's messages; of a batch topic, the elements of its batches, in order."""
-    return {topic: [element for _, _, msg in rows
-                    for element in (getattr(msg, BATCHES[topic]) if topic in BATCHES else [msg])]
-            for topic, rows in read_topics(bag, topics).items()}
-
-
-def stamp(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 @pytest.fixture(scope='module')
@@ -203,139 +185,3 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
     for topic, (_, _, nodes) in MALFORMED.items():
         for node in nodes:
             assert f'rejected {topic} (' in logs[node], f'{node} did not report {topic}'
-
-
-@contextlib.contextmanager
-def graph_process(tmp_path: Path, name: str, *arguments: str, until: str = 'starting the plant'):
-    """An fl_graph process with ``arguments`` and its output file, once ``until`` is in it;
-    killed on leaving the block if it still runs."""
-    output = tmp_path / f'{name}.out'
-    with open(output, 'w') as out:
-        graph = subprocess.Popen([sys.executable, '-m', 'fl_sim.graph', '--run-dir',
-                                  str(tmp_path / name), *arguments],
-                                 stdout=out, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 90
-        while until not in output.read_text() and time.monotonic() < deadline:
-            assert graph.poll() is None, output.read_text()
-            time.sleep(0.2)
-        yield graph, output
-    finally:
-        if graph.poll() is None:
-            graph.kill()
-
-
-def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
-    bag = tmp_path / 'killed.mcap'
-    with graph_process(tmp_path, 'run', '--duration', '60', '--record', str(bag),
-                       until='sim ') as (graph, output):
-        learner = [pid for pid in child_pids(graph.pid)
-                   if 'fl_learning/learner' in Path(f'/proc/{pid}/cmdline').read_text()]
-        assert len(learner) == 1, output.read_text()
-        os.kill(learner[0], signal.SIGKILL)
-        code = graph.wait(60)
-    text = output.read_text()
-    assert code != 0 and 'FAILED: learner died' in text, text
-    info = read_info(bag)
-    assert info.finished and info.message_counts['/joint_states'] > 100
-
-
-@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_run_cleanly_and_says_so(tmp_path, stop):
-    bag = tmp_path / 'stopped.mcap'
-    with graph_process(tmp_path, 'run', '--duration', '60', '--gp', 'off', '--record', str(bag),
-                       until='sim ') as (graph, output):
-        children = child_pids(graph.pid)
-        graph.send_signal(stop)
-        code = graph.wait(60)
-    text = output.read_text()
-    assert code == 1 and 'FAILED: stopped by SIGINT/SIGTERM at sim t = ' in text, text
-    assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]   # nodes stopped
-    info = read_info(bag)
-    assert info.finished and info.message_counts['/joint_states'] > 100
-
-
-def test_a_graph_is_refused_before_it_starts_a_node_on_a_domain_with_a_plant(
-        tmp_path, processes, ros_domain):
-    stray = processes('fl_sim', 'plant')
-    assert stray.wait_for_log('plant ready', 60), stray.log()
-    result = run_graph(GraphOptions(duration=1.0, gp='none', run_dir=tmp_path, progress=False))
-    assert result.exit_code == 1 and result.failed_node == 'fl_graph'
-    # refused on the first of the plant's endpoints discovery shows
-    plant = r'(/joint_states|/joint_states_throttle|/fl_sim/applied_command): plant ×1'
-    assert re.fullmatch(rf'another graph is on ROS_DOMAIN_ID {ros_domain} \(publishers '
-                        rf'{plant}(, {plant})*\): give each run a domain of its own',
-                        result.message), result.message
-    assert result.logs == {} and result.plant_status is None   # nothing started, nothing read
-
-
-def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
-    with graph_process(tmp_path, 'first', '--duration', '60', '--gp', 'off') as (first, output):
-        processes('fl_sim', 'plant', ['--ros-args', '-p', 'use_sim_time:=true'])
-        code = first.wait(60)
-    text = output.read_text()
-    assert code == 1 and 'FAILED: another graph is on ROS_DOMAIN_ID' in text, text
-    # the second plant's endpoints are discovered one by one: the first one seen fails the run
-    assert re.search(r'\(publishers (/joint_states|/joint_states_throttle|/fl_sim/applied_command): '
-                     r'plant ×2', text), text
-
-
-def gentle_task() -> dict:
-    """The reference parameters of the paper's task at a tenth of its amplitudes."""
-    paper = SinusoidalReference.paper_task()
-    return {'task': 'sinusoid', 'initial': paper.initial.tolist(),
-            'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
-
-
-def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
-    """max_command_age 0 and no wait for the answer (command_deadline 0): a command can answer
-    only an earlier state, never the current one, so every step but the first (the clock starts
-    once x_0 is answered) runs on the safe hold command, is counted as held, recorded as such,
-    and the log says so."""
-    result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none',
-                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
-                                    progress=False, parameters={'reference': gentle_task(),
-                                                                'plant': {'max_command_age': 0.0,
-                                                                          'command_deadline': 0.0}}))
-    assert result.exit_code == 0, result.message
-    applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
-    assert read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped == 0
-    assert len(applied) == result.plant_status.steps == 1000
-    assert applied[0].fresh and not applied[0].hold
-    assert all(a.hold and not a.fresh for a in applied[1:])
-    assert result.plant_status.steps_held == 999
-    log = next(path for label, path in result.logs.items() if 'plant' in label.split('+'))
-    assert 'applying the safe hold command' in log.read_text()
-
-
-@pytest.mark.parametrize('layout', ['separate', 'driver'])
-def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
-    # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
-    # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
-    # late commands saturated the drive in up to two thirds of the steps, and a saturated step
-    # gives no usable sample (one suite run in four had none). With a tenth of the paper's
-    # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
-    # however late (max_command_age 1 s): here the pairing is the subject, not the hold.
-    result = run_graph(GraphOptions(duration=2.0, mode='realtime', gp='none', layout=layout,
-                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
-                                    progress=False, parameters={'reference': gentle_task(),
-                                                                'plant': {'max_command_age': 1.0}}))
-    assert result.exit_code == 0, result.message
-    assert result.wall_time >= 2.0
-    got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',
-                   '/fl_sim/applied_command')
-    # On 2 loaded cores the recorder may fall behind the 1 kHz wall clock: drops are counted.
-    dropped = read_info(result.bag).recorder_statistics()['/joint_states'].dropped
-    assert len(got['/joint_states']) + dropped == STEPS + 1
-    commands = {stamp(c): c for c in got['/fl/torque_command']}
-    applied = {stamp(a): a for a in got['/fl_sim/applied_command']}
-    paired = [(s, applied[stamp(s)]) for s in got['/fl/samples'] if s.usable and stamp(s) in applied]
-    paired = [(s, commands.get(a.command_stamp.sec * 10**9 + a.command_stamp.nanosec))
-              for s, a in paired]
-    checked = [(s, c) for s, c in paired if c is not None]
-    print(f'{len(checked)} of {len(got["/fl/samples"])} samples checked; unusable: '
-          f'{sorted({s.unusable_reason for s in got["/fl/samples"] if not s.usable})}')
-    assert checked   # how many depends on the load
-    for sample, command in checked:
-        assert list(sample.qdd_desired) == list(command.qdd_desired)
-        assert list(sample.compensation) == list(command.compensation)

@@ -1,0 +1,75 @@
+"""The graph on the wall clock (realtime mode): the plant holds rather than apply a stale command,
+and the dataset pairs each transition with the command the plant really applied."""
+
+import pytest
+
+from fl_mpc.reference import SinusoidalReference
+from fl_sim.bag import read_info
+from fl_sim.graph import GraphOptions, run_graph
+from support.bags import messages, stamp
+
+pytestmark = pytest.mark.ros
+
+SECONDS = 2.0
+STEPS = 2000
+
+
+def gentle_task() -> dict:
+    """The reference parameters of the paper's task at a tenth of its amplitudes."""
+    paper = SinusoidalReference.paper_task()
+    return {'task': 'sinusoid', 'initial': paper.initial.tolist(),
+            'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
+
+
+def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
+    """max_command_age 0 and no wait for the answer (command_deadline 0): a command can answer
+    only an earlier state, never the current one, so every step but the first (the clock starts
+    once x_0 is answered) runs on the safe hold command, is counted as held, recorded as such,
+    and the log says so."""
+    result = run_graph(GraphOptions(duration=1.0, mode='realtime', gp='none',
+                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
+                                    progress=False, parameters={'reference': gentle_task(),
+                                                                'plant': {'max_command_age': 0.0,
+                                                                          'command_deadline': 0.0}}))
+    assert result.exit_code == 0, result.message
+    applied = messages(result.bag, '/fl_sim/applied_command')['/fl_sim/applied_command']
+    assert read_info(result.bag).recorder_statistics()['/fl_sim/applied_command'].dropped == 0
+    assert len(applied) == result.plant_status.steps == 1000
+    assert applied[0].fresh and not applied[0].hold
+    assert all(a.hold and not a.fresh for a in applied[1:])
+    assert result.plant_status.steps_held == 999
+    log = next(path for label, path in result.logs.items() if 'plant' in label.split('+'))
+    assert 'applying the safe hold command' in log.read_text()
+
+
+@pytest.mark.parametrize('layout', ['separate', 'driver'])
+def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
+    # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
+    # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
+    # late commands saturated the drive in up to two thirds of the steps, and a saturated step
+    # gives no usable sample (one suite run in four had none). With a tenth of the paper's
+    # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
+    # however late (max_command_age 1 s): here the pairing is the subject, not the hold.
+    result = run_graph(GraphOptions(duration=SECONDS, mode='realtime', gp='none', layout=layout,
+                                    record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
+                                    progress=False, parameters={'reference': gentle_task(),
+                                                                'plant': {'max_command_age': 1.0}}))
+    assert result.exit_code == 0, result.message
+    assert result.wall_time >= SECONDS
+    got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',
+                   '/fl_sim/applied_command')
+    # On 2 loaded cores the recorder may fall behind the 1 kHz wall clock: drops are counted.
+    dropped = read_info(result.bag).recorder_statistics()['/joint_states'].dropped
+    assert len(got['/joint_states']) + dropped == STEPS + 1
+    commands = {stamp(c): c for c in got['/fl/torque_command']}
+    applied = {stamp(a): a for a in got['/fl_sim/applied_command']}
+    paired = [(s, applied[stamp(s)]) for s in got['/fl/samples'] if s.usable and stamp(s) in applied]
+    paired = [(s, commands.get(a.command_stamp.sec * 10**9 + a.command_stamp.nanosec))
+              for s, a in paired]
+    checked = [(s, c) for s, c in paired if c is not None]
+    print(f'{len(checked)} of {len(got["/fl/samples"])} samples checked; unusable: '
+          f'{sorted({s.unusable_reason for s in got["/fl/samples"] if not s.usable})}')
+    assert checked   # how many depends on the load
+    for sample, command in checked:
+        assert list(sample.qdd_desired) == list(command.qdd_desired)
+        assert list(sample.compensation) == list(command.compensation)
