@@ -9,6 +9,7 @@ that determinism covers the fit worker too.
 
 import dataclasses
 import math
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from fl_msgs.msg import AccelerationCommand
 from fl_sim.bag import read_info, read_topics
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import DEFAULT_LAYOUT, GraphOptions, run_graph
+from fl_sim.recorded_run import BATCHES
 from support import python_script
 from support.bags import messages, stamp
 from support.malformed import JOINTS, MALFORMED
