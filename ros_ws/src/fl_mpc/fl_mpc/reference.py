@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from typing import Optional, Protocol, Tuple
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 DEG = np.pi / 180.0
 
@@ -169,6 +168,10 @@ class TrajectoryReference:
 
     def __init__(self, times: np.ndarray, positions: np.ndarray,
                  velocities: Optional[np.ndarray] = None) -> None:
+        # imported here: scipy.interpolate brings scipy.optimize, 0.3 s of CPU at the start of
+        # every process that imports this module, most of which never interpolate
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
         times = _as_times(times)
         if times.size < 2:
             raise ValueError(f'a trajectory needs at least 2 waypoints, got {times.size}')

@@ -15,24 +15,31 @@ other nodes' topics in-process, which spares their publishers the cost of a remo
 closes its bag when the container shuts down.
 """
 
+import importlib
 import sys
-from typing import Callable, Dict
+from typing import Callable, Dict, Tuple
 
 from rclpy.node import Node
 
-from fl_learning.controller_node import ControllerNode
-from fl_learning.dataset_node import DatasetNode
-from fl_learning.learner_node import LearnerNode
 from fl_learning.node_runtime import run_nodes
-from fl_mpc.mpc_node import MpcNode
-from fl_mpc.reference_node import ReferenceNode
-from fl_sim.plant_node import PlantNode
-from fl_sim.recorder_node import RecorderNode
 
-NODES: Dict[str, Callable[[], Node]] = {'plant': PlantNode, 'controller': ControllerNode,
-                                        'dataset': DatasetNode, 'learner': LearnerNode,
-                                        'mpc': MpcNode,
-                                        'reference': ReferenceNode, 'recorder': RecorderNode}
+#: Each node's module and class, imported only when the container holds the node (importing
+#: them all cost every container process ~0.5 s of CPU at start, e.g. the MPC's OSQP).
+NODES: Dict[str, Tuple[str, str]] = {
+    'plant': ('fl_sim.plant_node', 'PlantNode'),
+    'controller': ('fl_learning.controller_node', 'ControllerNode'),
+    'dataset': ('fl_learning.dataset_node', 'DatasetNode'),
+    'learner': ('fl_learning.learner_node', 'LearnerNode'),
+    'mpc': ('fl_mpc.mpc_node', 'MpcNode'),
+    'reference': ('fl_mpc.reference_node', 'ReferenceNode'),
+    'recorder': ('fl_sim.recorder_node', 'RecorderNode'),
+}
+
+
+def node_class(name: str) -> Callable[[], Node]:
+    """The class of the node called ``name`` in :data:`NODES`."""
+    module, cls = NODES[name]
+    return getattr(importlib.import_module(module), cls)
 
 
 def main(args=None) -> None:
@@ -43,4 +50,4 @@ def main(args=None) -> None:
     if not names or unknown or len(set(names)) != len(names):
         sys.exit(f'usage: container NODE [NODE ...] [--ros-args ...]; NODE in {sorted(NODES)} '
                  f'(each once){f"; unknown: {unknown}" if unknown else ""}')
-    sys.exit(run_nodes([NODES[n] for n in names], ['container', *ros_args]))
+    sys.exit(run_nodes([node_class(n) for n in names], ['container', *ros_args]))

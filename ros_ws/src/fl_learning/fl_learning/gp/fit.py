@@ -18,7 +18,6 @@ from typing import Optional, Tuple
 
 import numpy as np
 from scipy.linalg import LinAlgError, lapack
-from scipy.optimize import minimize
 
 from .hyperparameters import DEFAULT_LENGTH_SCALE, Hyperparameters
 
@@ -187,6 +186,10 @@ def _log_bounds(config: FitConfig, d: int, second_moment: float) -> np.ndarray:
 def _fit_joint(start: np.ndarray, bounds: np.ndarray, inputs: np.ndarray, targets: np.ndarray,
                config: FitConfig):
     """(θ, log p at θ, log p at start, iterations, converged, message) for one joint."""
+    # imported here: 0.3 s of CPU at start that every node process importing fl_learning.gp
+    # paid, and only the fit worker uses
+    from scipy.optimize import minimize
+
     count = len(inputs)
 
     def objective(theta: np.ndarray) -> Tuple[float, np.ndarray]:
