@@ -354,12 +354,12 @@ class Graph:
         return {name: process.cpu_seconds() for name, process in self.processes.items()}
 
     def stop(self, names: Sequence[str], timeout: float = 10.0) -> Dict[str, Optional[int]]:
-        codes = {}
-        for name in names:
-            process = self.processes.get(name)
-            if process is not None:
-                codes[name] = process.stop(timeout=timeout)
-        return codes
+        """SIGINT to the processes of ``names`` at once, then their exit codes (each waited for
+        up to ``timeout``, see :meth:`NodeProcess.stop`)."""
+        stopping = {name: self.processes[name] for name in names if name in self.processes}
+        for process in stopping.values():
+            process.send_signal()
+        return {name: process.wait_stopped(timeout) for name, process in stopping.items()}
 
     @property
     def sim_time(self) -> float:

@@ -149,10 +149,19 @@ class NodeProcess:
         """Send ``sig`` and wait; after ``timeout``, have the process write its threads' stacks
         to its log (:data:`fl_learning.stop_request.STACK_DUMP_SIGNAL`), then SIGKILL it.
         Returns the exit code."""
+        self.send_signal(sig)
+        return self.wait_stopped(timeout)
+
+    def send_signal(self, sig: int = signal.SIGINT) -> None:
+        """Send ``sig`` if the process runs."""
+        if self.popen is not None and self.popen.poll() is None:
+            self.popen.send_signal(sig)
+
+    def wait_stopped(self, timeout: float) -> Optional[int]:
+        """Wait for the exit :meth:`send_signal` asked for; after ``timeout`` as :meth:`stop`."""
         if self.popen is None:
             return None
         if self.popen.poll() is None:
-            self.popen.send_signal(sig)
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
