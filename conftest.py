@@ -7,7 +7,7 @@ machine. Child processes inherit the environment.
 
 import pytest
 
-from support.domains import reserve_domain
+from support.domains import release_domain, reserve_domain
 
 
 @pytest.fixture(autouse=True)
@@ -19,4 +19,4 @@ def ros_domain(monkeypatch):
     try:
         yield domain
     finally:
-        handle.close()
+        release_domain(handle)

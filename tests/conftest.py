@@ -6,7 +6,7 @@ import pytest
 import rclpy
 
 from fl_sim.processes import NodeProcess
-from support.domains import reserve_domain
+from support.domains import release_domain, reserve_domain
 
 
 @pytest.fixture
@@ -47,4 +47,4 @@ def module_domain():
         patch.setenv('ROS_DOMAIN_ID', str(domain))
         patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         yield domain
-    handle.close()
+    release_domain(handle)

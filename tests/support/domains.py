@@ -1,22 +1,26 @@
 """A ROS_DOMAIN_ID reserved machine-wide with a file lock, so that parallel test runs (two
-clones, CI beside a developer) never cross-talk."""
+clones, CI beside a developer, the test workers of one run) never cross-talk."""
 
 import fcntl
 import os
 import random
+import time
 from pathlib import Path
 from typing import IO, Tuple
 
 DOMAIN_LOCK_DIR = Path('/tmp/fl_ros_domain_locks')
 # Fast DDS maps domain d to UDP ports 7400 + 250 d + ...; ids above 232 overflow the port range.
 DOMAIN_IDS = range(1, 232)
+#: [s] a released domain rests this long before anyone takes it again: a node killed by a test
+#: stays on the domain until its participant's lease (Fast DDS: 20 s) runs out.
+REST = 25.0
 
 
 _reserved = 0   # reservations made by this process so far
 
 
 def reserve_domain() -> Tuple[int, IO]:
-    """(domain id, lock handle): the id is ours until the handle is closed.
+    """(domain id, lock handle): the id is ours until :func:`release_domain`.
 
     Successive reservations of one process take successive ids of its shuffled order, so a test
     never reuses the domain of the test before it, where a killed node's participant may linger.
@@ -28,11 +32,24 @@ def reserve_domain() -> Tuple[int, IO]:
     start = _reserved % len(ids)
     _reserved += 1
     for domain in ids[start:] + ids[:start]:
-        handle = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
+        handle = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'a+')   # created if missing, kept
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             handle.close()
             continue
+        handle.seek(0)
+        released = handle.read().strip()
+        if released and time.time() - float(released) < REST:
+            handle.close()   # released a moment ago, by this or another process
+            continue
         return domain, handle
     raise RuntimeError('no free ROS_DOMAIN_ID left')
+
+
+def release_domain(handle: IO) -> None:
+    """Give back a domain of :func:`reserve_domain`; it rests :data:`REST` s from now (the
+    release time is the lock file's content)."""
+    handle.truncate(0)
+    handle.write(repr(time.time()))
+    handle.close()

@@ -2,6 +2,8 @@
 adaptation, robustness to bad and degenerate samples, determinism."""
 
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -288,7 +290,15 @@ def test_after_warm_up_no_argument_compiles_another_specialisation():
         model.predict(np.rint(queries[0]).astype(int).tolist())
     assert [len(f.signatures) for f in (sparse._absorb, kernel.covariances,
                                         kernel._weighted_sum)] == compiled
-    assert compiled[:2] == [1, 1]
+
+
+def test_warm_up_compiles_one_specialisation_of_each_loop_in_a_new_process():
+    # a process of its own: tests before this one in the same process may have compiled others
+    count = ('from fl_learning.gp import kernel, sparse, warm_up; warm_up(); '
+             'print([len(f.signatures) for f in (sparse._absorb, kernel.covariances)])')
+    out = subprocess.run([sys.executable, '-c', count], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.split('\n')[-2] == '[1, 1]', out.stdout
 
 
 def test_invalid_configurations_are_refused():
