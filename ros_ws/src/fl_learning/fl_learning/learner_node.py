@@ -233,6 +233,9 @@ def learning_settings(node: Node) -> LearningSettings:
         fit_apply_delay=declare(node, 'fit_apply_delay', d.fit_apply_delay, 'sim seconds from the '
                                 'start of a fit to its result taking effect (lockstep waits for '
                                 'it then)', (0.0, 1e6)),
+        fit_samples=declare(node, 'fit_samples', d.fit_samples, 'samples a hyperparameter fit '
+                            'uses, evenly spaced over its window (its CPU grows as the cube)',
+                            (2, 100000)),
         max_fits=declare(node, 'max_fits', d.max_fits, 'hyperparameter fits the schedule may '
                          'start (0: no limit; each costs seconds of CPU)', (0, 10**6)),
         acceleration_scale=declare(node, 'acceleration_scale', d.acceleration_scale,

@@ -64,6 +64,7 @@ class LearningSettings:
     refit_every: float = 5.0         # learning between fits [s] (0: no refits)
     fit_window: float = 10.0         # samples retained for fits [s]
     fit_apply_delay: float = 2.0     # from a fit's start to its result taking effect [s]
+    fit_samples: int = LearnerConfig.fit_samples  # samples a fit uses, spread over its window
     max_fits: int = 2                # fits the schedule may start (0: no limit)
     acceleration_scale: float = 10.0  # GP input scale of q̈ [rad/s²]
     change_ratio: float = 4.0        # residual jump that means changed dynamics (0: off)
@@ -97,6 +98,7 @@ class LearningSettings:
                              first_fit_after=self.samples(self.first_fit_at),
                              refit_every=self.samples(self.refit_every),
                              window=max(2, self.samples(self.fit_window)),
+                             fit_samples=self.fit_samples,
                              change_ratio=self.change_ratio,
                              change_samples=max(2, self.samples(self.change_fit_after)),
                              velocity_feature_width=self.velocity_feature_width,

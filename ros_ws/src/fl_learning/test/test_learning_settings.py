@@ -23,3 +23,8 @@ def test_times_become_sample_counts_at_the_stride():
                               fit_window=10.0, change_fit_after=1.0).learner_config()
     assert (config.first_fit_after, config.refit_every, config.window, config.change_samples) == (
         500, 1250, 2500, 250)
+
+
+def test_the_fit_sample_count_reaches_the_learner():
+    assert LearningSettings(fit_samples=150).learner_config().fit_samples == 150
+    assert LearningSettings().learner_config().fit_samples == 300
