@@ -34,7 +34,13 @@ def echo() -> None:
         pass
 
 
+#: [s] the longest the ping waits for the echo to be discovered, and for any one answer.
+DISCOVERY_TIMEOUT, ANSWER_TIMEOUT = 30.0, 5.0
+
+
 def ping(seconds: float) -> dict:
+    """Round trips in ``seconds``; RuntimeError if the echo is not discovered, or an answer
+    does not come, in time (the message says which)."""
     node = rclpy.create_node('bench_ping')
     publisher = node.create_publisher(JointState, '/bench/ping', qos.LOOP)
     state = {'received': 0}
@@ -42,15 +48,23 @@ def ping(seconds: float) -> dict:
                              lambda msg: state.__setitem__('received', state['received'] + 1), qos.LOOP)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
     while publisher.get_subscription_count() == 0 or node.count_publishers('/bench/pong') == 0:
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'ping-pong: the echo was not discovered within '
+                               f'{DISCOVERY_TIMEOUT:g} s')
         executor.spin_once(timeout_sec=0.1)
     msg = JointState(name=JOINTS, position=[0.0] * 7, velocity=[0.0] * 7, effort=[0.0] * 7)
     sent, started = 0, time.perf_counter()
     while time.perf_counter() - started < seconds:
         publisher.publish(msg)
         sent += 1
+        deadline = time.monotonic() + ANSWER_TIMEOUT
         while state['received'] < sent:
-            executor.spin_once(timeout_sec=1.0)
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'ping-pong: no answer to ping {sent} within '
+                                   f'{ANSWER_TIMEOUT:g} s ({state["received"]} answered)')
+            executor.spin_once(timeout_sec=0.1)
     elapsed = time.perf_counter() - started
     return {'round_trips': sent, 'seconds': elapsed, 'round_trips_per_s': sent / elapsed}
 
