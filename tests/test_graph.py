@@ -167,7 +167,11 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
         result = run_graph(lockstep(tmp_path, 'malformed', 'separate', seconds=1.0))
     finally:
         injector.send_signal(signal.SIGINT)
-        injector.wait(10)
+        try:
+            injector.wait(10)
+        except subprocess.TimeoutExpired:
+            injector.kill()   # never left publishing on a domain that another test takes next
+            raise
     assert result.exit_code == 0, result.message
     got = messages(result.bag, '/joint_states', '/fl_sim/plant_status', '/fl/dataset_status',
                    '/fl/learner_status', '/fl/controller_status', '/fl_sim/ground_truth')
