@@ -16,17 +16,18 @@ Here the graph's nodes create their publishers and subscriptions through this mo
 * :func:`create_subscription` makes an rclpy subscription too, so a node works anywhere. When
   the process's nodes are all made, :func:`bind` looks at each: if every publisher of its topic
   is in this process, the subscription is replaced by taps on those publishers (after what a
-  transient-local one kept) that queue each message for it (at most its QoS depth: a
-  newest-only subscription keeps one), and the process's event loop (fl_learning.event_loop) delivers the queue in publication order between the
-  middleware's events, the messages of subscriptions made ``control_path`` first: in realtime
-  the state a controller answers and the command a plant applies do not wait behind the work the
-  same state starts beside them (a reference tick, a batch of samples), which then runs in the
-  time the loop has left before its next step. (In lockstep that order would hold the samples
-  back until the loop waits for the model version they make, and the learner beside the loop
-  with them.) A node never runs inside another's publish, so a loop of nodes (state →
-  command → state) cannot recurse. Should a publisher in another process appear on such a topic
-  (:func:`check`, between callbacks), the subscription goes back to the middleware (a few
-  messages around the switch may then arrive twice; the nodes take a message of a stamp once).
+  transient-local one kept) that queue each message for it (at most its QoS depth: a newest-only
+  subscription keeps one), and the process's event loop (fl_learning.event_loop) delivers the
+  queue in publication order between the middleware's events, the messages of subscriptions made
+  ``control_path`` first: in realtime the state a controller answers and the command a plant
+  applies do not wait behind the work the same state starts beside them (a reference tick, a
+  batch of samples), which then runs in the time the loop has left before its next step. (In
+  lockstep that order would hold the samples back until the loop waits for the model version
+  they make, and the learner beside the loop with them.) A node never runs inside another's
+  publish, so a loop of nodes (state → command → state) cannot recurse. Should a publisher in
+  another process appear on such a topic (:func:`check`, between callbacks), the subscription
+  goes back to the middleware (a few messages around the switch may then arrive twice; the nodes
+  take a message of a stamp once).
 """
 
 import collections
@@ -114,7 +115,8 @@ class LocalSubscription:
         publishers = local_publishers(self.topic)
         if self.bound or not publishers or self.node.count_publishers(self.topic) != len(publishers):
             return False
-        for publisher in publishers:   # what the middleware's reader may not have delivered yet
+        # first what a publisher kept: the middleware's reader may not have delivered it yet
+        for publisher in publishers:
             for message in publisher.kept or ():
                 self._queue(message)
             publisher.add_tap(self._queue)

@@ -234,7 +234,9 @@ def learning_settings(node: Node) -> LearningSettings:
                                 'start of a fit to its result taking effect (lockstep waits for '
                                 'it then)', (0.0, 1e6)),
         fit_samples=declare(node, 'fit_samples', d.fit_samples, 'samples a hyperparameter fit '
-                            'uses, evenly spaced over its window (its CPU grows as the cube)',
+                            'uses, evenly spaced over its window (its CPU grows as the cube; '
+                            'fewer than the default can give hyperparameters that destabilise '
+                            'the arm)',
                             (2, 100000)),
         max_fits=declare(node, 'max_fits', d.max_fits, 'hyperparameter fits the schedule may '
                          'start (0: no limit; each costs seconds of CPU)', (0, 10**6)),
