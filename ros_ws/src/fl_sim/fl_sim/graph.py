@@ -68,13 +68,16 @@ LOOP = ('plant', 'controller', 'dataset', 'reference', 'recorder')
 BESIDE = ('learner', 'mpc')
 
 
-#: SCHED_FIFO priorities (where the system permits): the MPC's short plans must not wait behind
-#: the learner's updates on their CPU (a plan published 1-5 ms late in 1 of 10 ticks without
-#: it, bench graph), and in realtime the loop keeps its wall-clock schedule ahead of everything.
-#: The realtime loop process's other threads (the middleware's) sit between the two: a plan or a
-#: model version from another process is taken at once on either CPU, ahead of the learner and
-#: the fits, without preempting the loop's thread (at the default policy they waited up to a
-#: scheduler slice behind the learner on its CPU: plans used up to 10 ms late, the arm swinging).
+#: SCHED_FIFO priorities in realtime (where the system permits): the MPC's short plans must not
+#: wait behind the learner's updates on their CPU, and the loop keeps its wall-clock schedule
+#: ahead of everything. The realtime loop process's other threads (the middleware's) sit between
+#: the two: a plan or a model version from another process is taken at once on either CPU, ahead
+#: of the learner and the fits, without preempting the loop's thread (at the default policy they
+#: waited up to a scheduler slice behind the learner on its CPU: plans used up to 10 ms late, the
+#: arm swinging). Lockstep has no deadline to keep and takes no real-time priority: a SCHED_FIFO
+#: process that does not block holds its CPU against everything at its priority and below (CI
+#: here: two lockstep graphs of two test workers, their MPCs at FIFO 20 on one CPU; one MPC's
+#: start-up never ran for 60 s, the learners beside them starved).
 MPC_PRIORITY = 20
 LOOP_MIDDLEWARE_PRIORITY = 25
 REALTIME_LOOP_PRIORITY = 30
@@ -82,25 +85,30 @@ REALTIME_LOOP_PRIORITY = 30
 
 def process_priority(group: Sequence[str], mode: str) -> Optional[int]:
     """The real-time priority of a process of ``group``'s nodes (None: the default policy)."""
-    if 'plant' in group and mode == 'realtime':
+    if mode != 'realtime':
+        return None
+    if 'plant' in group:
         return REALTIME_LOOP_PRIORITY
     if 'mpc' in group and not set(group) & set(LOOP):
         return MPC_PRIORITY
     return None
 
 
-#: The learner's niceness in realtime: its updates yield to the hyperparameter fits it starts
-#: (fl_learning.fit_worker, nice 0 there), which at equal shares took 2-12 s of a 20 s run on
-#: this machine, the learner learning at its initial hyperparameters until then; a fit's model
-#: replaces the one the updates built meanwhile (and catches up on the samples they lag behind).
-REALTIME_LEARNER_NICENESS = 5
+#: The learner's niceness: the MPC's plans (in lockstep at the same niceness 0 as the learner,
+#: in realtime above it) take its CPU at once, and in realtime its updates yield to the
+#: hyperparameter fits it starts (fl_learning.fit_worker, nice 0 there), which at equal shares
+#: took 2-12 s of a 20 s run on this machine, the learner learning at its initial
+#: hyperparameters until then; a fit's model replaces the one the updates built meanwhile (and
+#: catches up on the samples they lag behind).
+LEARNER_NICENESS = 5
 
 
 def process_niceness(group: Sequence[str], mode: str) -> Optional[int]:
-    """The niceness of a process of ``group``'s nodes at the default policy (None: 0); only
-    where the loop and the MPC can run above it (realtime_permitted)."""
-    if 'learner' in group and mode == 'realtime' and realtime_permitted():
-        return REALTIME_LEARNER_NICENESS
+    """The niceness of a process of ``group``'s nodes at the default policy (None: 0): the
+    learner's, in lockstep always and in realtime where the loop and the MPC run above it
+    (realtime_permitted)."""
+    if 'learner' in group and (mode != 'realtime' or realtime_permitted()):
+        return LEARNER_NICENESS
     return None
 
 
@@ -112,7 +120,7 @@ def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
     CPU, and the loop's process then waits for a solve or an update to finish. Measured here
     (``bench graph``), a publish to the MPC's process cost ~1.1 ms unpinned and ~80 µs pinned.
     The hyperparameter fits' worker runs on every CPU at the lowest priority, in realtime at
-    niceness 0, above the learner (REALTIME_LEARNER_NICENESS; fl_learning.fit_worker): it takes
+    niceness 0, above the learner (LEARNER_NICENESS; fl_learning.fit_worker): it takes
     the time the two processes leave.
     """
     if cpu_count < 2:
@@ -316,6 +324,12 @@ class Graph:
                         and f'recording {topic} [' not in log]
         return missing
 
+    def holder(self, node: str) -> str:
+        """The label of the process that holds ``node`` (its log tells why it is missing); the
+        plant's if none does."""
+        return next((label for label in self.processes if node in label.split('+')),
+                    next(label for label in self.processes if 'plant' in label.split('+')))
+
     def intruders(self, ours: int) -> List[str]:
         """'topic: node ×n' for each loop publisher on the domain more than ``ours`` times (0
         before this graph's nodes start, 1 after): another graph's (empty: none)."""
@@ -476,7 +490,8 @@ def _wait_until_wired(graph: Graph, timeout: float):
             graph.spin(0.3)   # let discovery finish matching what the graph already shows
             return None, ''
         graph.spin(0.1)
-    return 'plant', f'graph not wired after {timeout:g} s; missing: {", ".join(missing)}'
+    return (graph.holder(missing[0].rsplit(' ', 1)[-1]),
+            f'graph not wired after {timeout:g} s; missing: {", ".join(missing)}')
 
 
 def _supervise(graph: Graph, options: GraphOptions, wall_timeout: float):
