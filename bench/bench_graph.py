@@ -78,20 +78,24 @@ def in_process(seconds: float, learning: LearningSettings = LearningSettings()) 
 
 
 def graph(directory: Path, name: str, seconds: float, **options) -> dict:
-    """One fl_graph run (recorded unless ``record=False``): its figures, and the bag's path."""
+    """One fl_graph run (recorded unless ``record=False``): its figures, and the bag's path. A
+    run the plant's safety monitor stopped is a result (``safety_stop``: why, and the figures
+    up to the stop); any other failure raises."""
     record = options.pop('record', True)
     bag = directory / f'{name}.mcap' if record else None
     result = run_graph(GraphOptions(duration=seconds, record=bag, run_dir=directory / name,
                                     progress=False, **options))
-    if result.exit_code != 0:
-        raise RuntimeError(f'graph {name} failed: {result.message}')
     status = result.plant_status
+    stopped = status is not None and status.safety_stop
+    if result.exit_code != 0 and not stopped:
+        raise RuntimeError(f'graph {name} failed: {result.message}')
     cpu = {n: c / result.sim_time for n, c in result.cpu_seconds.items()}
     return {'sim_s': result.sim_time, 'wall_s': result.wall_time,
             'real_time_factor': result.real_time_factor, 'cpu_s_per_sim_s': cpu,
             'cpu_total_s_per_sim_s': sum(cpu.values()), 'steps': status.steps,
             'deadline_misses': status.deadline_misses, 'commands_late': status.commands_late,
             'steps_held': status.steps_held, 'steps_saturated': status.steps_saturated,
+            'safety_stop': status.safety_reason if stopped else None,
             'bag': str(bag) if bag else None}
 
 
@@ -106,11 +110,14 @@ def nominal_last_rms(seconds: float) -> np.ndarray:
 
 
 def realtime_figures(run: dict, nominal: np.ndarray) -> dict:
-    """The realtime targets' figures of a recorded realtime run."""
+    """The realtime targets' figures of a recorded realtime run; after a safety stop the
+    tracking target is missed whatever the RMS up to it."""
     recorded = load_run(run['bag'])
     metrics = analyze(recorded, last_seconds=LAST)
     moving = np.array(metrics['tracking']['moving'])
     tracking = np.array(metrics['tracking']['true']['last']['rms_rad'], dtype=float)
+    if run['safety_stop']:
+        tracking[:] = np.inf
     return {'wall_per_sim': run['wall_s'] / run['sim_s'], 'commands': metrics['commands'],
             'tracking_ratio': (tracking / nominal)[moving].tolist(),
             'worst_tracking_ratio': float(np.max((tracking / nominal)[moving]))}
@@ -170,6 +177,9 @@ def run(quick: bool) -> dict:
                  ['command age p50 / p99 / max [ms]',
                   f"{commands['age_ms']['p50']:.0f} / {commands['age_ms']['p99']:.0f} / "
                   f"{commands['age_ms']['max']:.0f}"],
+                 ['sim s run (safety stop: why)',
+                  f"{realtime['sim_s']:.3f}" + (f" ({realtime['safety_stop']})"
+                                                 if realtime['safety_stop'] else '')],
                  ['deadline misses', realtime['deadline_misses']],
                  ['saturated steps', realtime['steps_saturated']],
                  [f'tracking RMS last {LAST:g} s / lockstep nominal FL, per moving joint',
@@ -205,7 +215,8 @@ def must_show(lockstep: dict, to_pingpong: float, ceiling: float, realtime: dict
         ('realtime steps held', '<= 1 %', f"{100 * commands['held_fraction']:.2f} %",
          commands['held_fraction'] <= TARGETS['held_fraction']),
         (f'realtime tracking RMS last {LAST:g} s / lockstep nominal FL, worst moving joint',
-         '<= 20 %', f"{100 * figures['worst_tracking_ratio']:.1f} %",
+         '<= 20 %', (f"{100 * figures['worst_tracking_ratio']:.1f} %"
+                     if not realtime['safety_stop'] else realtime['safety_stop']),
          figures['worst_tracking_ratio'] <= TARGETS['tracking_ratio']),
     ]
     return [[target, goal, measured, 'met' if met else '**missed**']

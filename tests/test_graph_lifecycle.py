@@ -92,3 +92,19 @@ def test_a_graph_fails_when_another_plant_joins_its_domain(tmp_path, processes):
     # the second plant's endpoints are discovered one by one: the first one seen fails the run
     assert re.search(r'\(publishers (/joint_states|/joint_states_throttle|/fl_sim/applied_command): '
                      r'plant ×2', text), text
+
+
+def test_a_safety_stop_ends_the_run_non_zero_with_its_reason_and_the_bag_finished(
+        tmp_path, ros_domain):
+    """The paper's task moves at up to ~60 % of the iiwa's velocity limits: a monitor set to 10 %
+    of them stops it early."""
+    bag = tmp_path / 'stopped.mcap'
+    result = run_graph(GraphOptions(duration=5.0, gp='none', record=bag, run_dir=tmp_path,
+                                    progress=False,
+                                    parameters={'plant': {'safety_velocity_factor': 0.1}}))
+    assert result.exit_code == 1 and result.failed_node.startswith('plant'), result.message
+    assert re.match(r'safety stop at t = \d+\.\d{3} s: iiwa_joint_\d at -?\d+\.\d+ rad/s, beyond '
+                    r'0\.1 x its velocity limit', result.message), result.message
+    assert result.plant_status.safety_stop and result.sim_time < 2.0
+    info = read_info(bag)
+    assert info.finished and info.message_counts['/joint_states'] > 10

@@ -49,11 +49,14 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     # late commands saturated the drive in up to two thirds of the steps, and a saturated step
     # gives no usable sample (one suite run in four had none). With a tenth of the paper's
     # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
-    # however late (max_command_age 1 s): here the pairing is the subject, not the hold.
+    # however late (max_command_age 1 s): here the pairing is the subject, not the hold; and
+    # without the safety monitor, which commands that late can trip (a wrist joint 0.4 % over
+    # its velocity limit after 1.1 s, one run in two).
     result = run_graph(GraphOptions(duration=SECONDS, mode='realtime', gp='none', layout=layout,
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
                                     progress=False, parameters={'reference': gentle_task(),
-                                                                'plant': {'max_command_age': 1.0}}))
+                                                                'plant': {'max_command_age': 1.0,
+                                                                          'safety_monitor': False}}))
     assert result.exit_code == 0, result.message
     assert result.wall_time >= SECONDS
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',

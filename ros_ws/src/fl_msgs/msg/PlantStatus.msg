@@ -12,3 +12,6 @@ float64 real_time_factor          # sim time / wall time over the last status pe
 uint64 deadline_misses            # realtime: steps finished after their period had ended
 bool holding                      # the safe hold command is being applied now
 bool finished                     # run over: duration simulated (lockstep: last state answered)
+bool safety_stop                  # the safety monitor braked the arm: commands are not applied
+string safety_reason              # why ("" while none)
+uint64 steps_braked               # steps held at rest on the brakes

@@ -503,6 +503,9 @@ def _supervise(graph: Graph, options: GraphOptions, wall_timeout: float):
         if trouble is not None:
             return trouble
         status = graph.plant_status
+        if status is not None and status.safety_stop:   # the arm is braked: the run is over
+            _report(graph, options, started)
+            return graph.holder('plant'), status.safety_reason
         if status is not None and status.finished:
             _report(graph, options, started)
             return None, ''

@@ -7,8 +7,18 @@ At every period T the plant takes a torque command τ_cmd,k, saturates it at the
 
 where M, η are the nominal model perturbed per link (:mod:`fl_sim.true_model`, plus the payload once
 attached, :mod:`fl_sim.payload`) and τ_f the joint friction (:mod:`fl_sim.friction`). The integrator
-is ``rk4`` (default, ``substeps`` sub-steps) or ``zoh_exact`` (:mod:`fl_sim.integrators`). Position and
-velocity limits are not enforced (no mechanical stops): keeping the arm inside them is the planner's job.
+is ``rk4`` (default, ``substeps`` sub-steps) or ``zoh_exact`` (:mod:`fl_sim.integrators`).
+
+The position limits are hard stops, as the mechanical end stops of an arm: a joint that would pass
+one ends the step at it, at rest, by an inelastic impact: the impulse on the stopped joints S only
+that brings them to rest, which changes the others' velocities through the coupling,
+
+    q̇⁺ = q̇ − M⁻¹ E (Eᵀ M⁻¹ E)⁻¹ Eᵀ q̇,   E = the columns of I for S,
+
+(the M-orthogonal projection onto q̇_S = 0: kinetic energy never grows). The step reports it
+(StepResult.at_stop). No state beyond the limits is ever reached. The brakes (:meth:`Plant.brake`,
+engaged by the drive's safety monitor, fl_sim.safety_monitor) hold the arm where it is, q̇ = 0,
+whatever the command, until released; the motors then apply no torque.
 
 For evaluation only, each step also reports ground truth of step k (fl_msgs/GroundTruth):
 q̈_mean = (q̇_{k+1} − q̇_k)/T, q̈_start = q̈(t_k), and the mismatch torque at t_k
@@ -116,7 +126,8 @@ class StepResult:
     position: np.ndarray          # true q_k [rad]
     velocity: np.ndarray          # true q̇_k [rad/s]
     payload_attached: bool
-    substeps: int                 # integrator sub-steps this step used
+    substeps: int                 # integrator sub-steps this step used (0: braked)
+    at_stop: np.ndarray           # bool mask: the joint ran into its position limit (hard stop)
 
 
 class Plant:
@@ -129,8 +140,8 @@ class Plant:
     def __init__(self, nominal: RobotModel, config: PlantConfig = PlantConfig()) -> None:
         """Build the true arm from ``nominal`` by the seeded perturbation of ``config``.
 
-        :raises ValueError: on friction parameters or initial states of the wrong size, or a model
-            without positive effort limits.
+        :raises ValueError: on friction parameters or initial states of the wrong size, an initial
+            position beyond the limits, or a model without positive effort limits.
         :raises RuntimeError: if the compiled step disagrees with Pinocchio (module docstring).
         """
         if (nominal.limits.effort <= 0.0).any():
@@ -151,6 +162,10 @@ class Plant:
         self.q = (0.5 * (limits.position_lower + limits.position_upper) if config.initial_q is None
                   else finite_vector('initial_q', config.initial_q, n).copy())
         self.qd = np.zeros(n) if config.initial_qd is None else finite_vector('initial_qd', config.initial_qd, n).copy()
+        if ((self.q < limits.position_lower) | (self.q > limits.position_upper)).any():
+            raise ValueError(f'initial_q {self.q.tolist()} is beyond the position limits '
+                             f'[{limits.position_lower.tolist()}, {limits.position_upper.tolist()}]')
+        self.braked = False
         self._integrate = INTEGRATORS[config.integrator]
         # √D of the friction's damping slope at rest (module docstring), for the RK4 sub-steps.
         self._friction_root_slope = (None if self.friction is None else np.sqrt(
@@ -219,14 +234,28 @@ class Plant:
             self._stiffness_at, self._stiffness_model = self.q.copy(), model
         return self._stiffness_substeps
 
+    def brake(self) -> None:
+        """Engage the brakes: the arm stops where it is (q̇ = 0) and stays there, whatever the
+        commands, until :meth:`release`."""
+        self.braked = True
+        self.qd = np.zeros(self.nominal.n)
+        self._reading = self._encoder.read(self.q, self.qd)
+
+    def release(self) -> None:
+        """Release the brakes: the next steps apply their commands again."""
+        self.braked = False
+
     def step(self, tau_command: np.ndarray) -> StepResult:
-        """Apply ``tau_command`` (saturated) for one period and advance the state to t_{k+1}.
+        """Apply ``tau_command`` (saturated) for one period and advance the state to t_{k+1};
+        braked, hold the arm at rest instead (the command is checked, not applied).
 
         :raises ValueError: if ``tau_command`` has the wrong shape or is not finite (state unchanged).
         :raises FloatingPointError: if the integration produced a non-finite state (state unchanged).
         """
         # A copy: own, writable and contiguous, the one array type _advance is compiled for.
         tau = finite_vector('tau_command', tau_command, self.nominal.n).copy()
+        if self.braked:
+            return self._braked_step()
         attached = self.payload_attached
         true = self.loaded_model if attached else self.true_model
         substeps = self.substeps(true)
@@ -238,14 +267,37 @@ class Plant:
         if not finite:
             raise FloatingPointError(f'integration diverged at t = {self.t} s (state kept at t_k)')
         q_next, qd_next, qdd_start, friction, mismatch, tau_applied, qdd_mean = values
+        limits = self.nominal.limits
+        at_stop = (q_next < limits.position_lower) | (q_next > limits.position_upper)
+        if at_stop.any():   # the hard stops (module docstring)
+            q_next = np.clip(q_next, limits.position_lower, limits.position_upper)
+            qd_next = _impact(true, q_next, qd_next, at_stop)
+            qdd_mean = (qd_next - self.qd) / self.config.period
         result = StepResult(k=self.k, t=self.t, tau_applied=tau_applied, saturated=saturated,
                             qdd_mean=qdd_mean, qdd_start=qdd_start, mismatch_torque=mismatch,
                             friction_torque=friction, position=self.q, velocity=self.qd,
-                            payload_attached=attached, substeps=substeps)
-        self.q, self.qd = q_next, qd_next
+                            payload_attached=attached, substeps=substeps, at_stop=at_stop)
+        self._advance_to(q_next, qd_next)
+        return result
+
+    def _braked_step(self) -> StepResult:
+        """A step at rest on the brakes: no motor torque, q̈ = 0; the ground truth's mismatch is
+        then the gravity (and static friction) the nominal model misses at q."""
+        n, attached = self.nominal.n, self.payload_attached
+        zero, clear = np.zeros(n), np.zeros(n, dtype=bool)
+        friction = self.friction_torque(zero)
+        result = StepResult(k=self.k, t=self.t, tau_applied=zero, saturated=clear, qdd_mean=zero,
+                            qdd_start=zero, mismatch_torque=self._mismatch(
+                                self.dynamics_model, self.q, zero, zero, friction),
+                            friction_torque=friction, position=self.q, velocity=self.qd,
+                            payload_attached=attached, substeps=0, at_stop=clear)
+        self._advance_to(self.q.copy(), zero.copy())
+        return result
+
+    def _advance_to(self, q: np.ndarray, qd: np.ndarray) -> None:
+        self.q, self.qd = q, qd
         self.k += 1
         self._reading = self._encoder.read(self.q, self.qd)
-        return result
 
     def _compiled_step(self, chain: SerialChain, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                        substeps: int) -> '_Step':
@@ -295,6 +347,16 @@ class Plant:
                     raise RuntimeError(f'the compiled plant step disagrees with Pinocchio in {name}: '
                                        f'{got} vs {expected}. A stale numba cache (it misses edits of '
                                        f'other modules)? Delete {cache}/*.nbi and *.nbc and retry')
+
+
+def _impact(model: RobotModel, q: np.ndarray, qd: np.ndarray, stopped: np.ndarray) -> np.ndarray:
+    """q̇⁺ after the inelastic impact of the joints ``stopped`` on their stops at q (module
+    docstring), on ``model``'s inertia."""
+    joints = np.flatnonzero(stopped)
+    columns = np.linalg.inv(model.mass_matrix(q))[:, joints]          # M⁻¹ E
+    after = qd - columns @ np.linalg.solve(columns[joints], qd[joints])
+    after[joints] = 0.0   # exactly, not to round-off
+    return after
 
 
 #: Rows of _advance's values: q_{k+1}, q̇_{k+1}, a_k, τ_f(q̇_k) (the integrator's), then the

@@ -22,14 +22,22 @@ Modes:
   publishes x_k, waits until ``command_deadline`` into the period for the command answering
   it, and otherwise applies the newest one it has (counted as late); it takes its commands
   newest first (a history of one). The nodes sharing its process are served inside its
-  schedule, between the ticks. It applies the safe hold command τ = ĝ(q) − D q̇ (nominal
-  gravity plus joint damping, saturated; fl_sim.safe_hold) instead, counts the step as held and
-  says so, when it has had no command for ``command_timeout``, or when the newest one answers a
+  schedule, between the ticks. It applies the safe hold command τ = ĝ(q) − M̂(q) q̇ / t_b
+  (nominal gravity, braking to rest in ``hold_braking_time`` with the nominal inertia,
+  saturated; fl_sim.safe_hold) instead, counts the step as held and says so, when it has had no command for ``command_timeout``, or when the newest one answers a
   state more than ``max_command_age`` old: a torque computed for where the arm was then is no
   longer safe to apply (docs/architecture.md, Realtime).
 
 Torques beyond the effort limits are saturated, counted and reported (AppliedCommand.saturated,
 PlantStatus.steps_saturated, the log) — never silently. Invalid commands never reach the arm.
+
+The joints' position limits are hard stops (fl_sim.plant), and the drive's safety monitor
+(fl_sim.safety_monitor, ``safety_*`` parameters) watches every step: a joint at its stop, beyond
+its velocity limit, or a torque saturated for too long is a safety stop. The plant then brakes
+the arm, holds it at rest, applies no command until ``~/reset_safety`` (std_srvs/Trigger) is
+called, logs the reason and publishes it in PlantStatus (``safety_stop``, ``safety_reason``) at
+once; ``fl_graph`` ends the run on it, non-zero. Time goes on meanwhile (lockstep: a step per
+answered state, as before).
 """
 
 import sys
@@ -59,6 +67,7 @@ from fl_sim.encoder import EncoderNoise
 from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
 from fl_sim.safe_hold import hold_torque
+from fl_sim.safety_monitor import SafetyMonitor, SafetySettings
 from rclpy.node import Node
 
 
@@ -85,8 +94,9 @@ class PlantNode(Node):
         self.max_command_age_ns = round(1e9 * declare(
             self, 'max_command_age', 0.01, 'realtime: the oldest state a command may answer and '
             'still be applied [s]; older ones give the safe hold', (0.0, 3600.0)))
-        self.hold_damping = declare(self, 'hold_damping', 5.0, 'joint damping D of the safe hold '
-                                    'command [N m s/rad]', (0.0, 1000.0))
+        self.hold_braking_time = declare(self, 'hold_braking_time', 0.05, 'braking time t_b of '
+                                         'the safe hold command, q̈ ≈ −q̇ / t_b [s] (at least '
+                                         'a period)', (1e-4, 10.0))
         self.autostart = declare(self, 'autostart', True, 'start stepping once a torque-command '
                                  'publisher and a state subscriber are matched (else wait for ~/start)')
         self.status_period = declare(self, 'status_period', 0.1, 'PlantStatus period [sim s]',
@@ -106,6 +116,9 @@ class PlantNode(Node):
         except ValueError as error:
             raise ConfigurationError(str(error)) from error
         self.period_ns = round(1e9 / rate)
+        if self.hold_braking_time < 2.0 / rate:   # fl_sim.safe_hold: T / t_b < 2 at the least
+            raise ConfigurationError(f'hold_braking_time {self.hold_braking_time:g} s is shorter '
+                                     f'than two periods of {rate:g} Hz: the hold would not be stable')
         self.clock_period_ns = max(self.period_ns, round(clock_period * 1e9))
         self.batch_period_ns = max(self.period_ns, round(batch_period * 1e9))
         self.throttle_period_ns = round(throttle_period * 1e9)
@@ -114,6 +127,7 @@ class PlantNode(Node):
                                      f'of periods of {rate:g} Hz')
         self.names = list(self.nominal.joint_names)
         self.wire = Wire(self.names)
+        self.monitor = self._safety_monitor(1.0 / rate)
 
         self.state_pub = create_publisher(self, JointState, topics.JOINT_STATES, qos.LOOP)
         self.throttle_pub = create_publisher(self, JointState, topics.JOINT_STATES_THROTTLE, qos.LOOP)
@@ -128,6 +142,7 @@ class PlantNode(Node):
                             qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP,
                             control_path=self.mode == 'realtime')
         self.create_service(Trigger, '~/start', self._on_start)
+        self.create_service(Trigger, '~/reset_safety', self._on_reset_safety)
         self.watchdog = Watchdog(self.command_timeout)
 
         self.rejections = RejectionCounter(self.get_logger().warning)
@@ -150,6 +165,18 @@ class PlantNode(Node):
             f'seed {config.seed}, friction {"on" if config.friction_enabled else "off"}, payload '
             f'{"none" if config.payload is None else f"{config.payload.mass:g} kg at {config.payload.attach_time:g} s"}, '
             f'encoder noise {config.encoder_noise}')
+
+    def _safety_monitor(self, period: float) -> Optional[SafetyMonitor]:
+        enabled = declare(self, 'safety_monitor', True, 'brake the arm on a joint at its '
+                          'position limit, beyond its velocity limit, or a lasting saturation')
+        factor = declare(self, 'safety_velocity_factor', 1.0, 'safety stop above this multiple '
+                         "of a joint's velocity limit", (0.1, 10.0))
+        saturation = declare(self, 'safety_saturation_time', 0.5, 'safety stop after this long '
+                             'of saturated torque without a break [sim s]', (0.001, 60.0))
+        if not enabled:
+            return None
+        return SafetyMonitor(self.nominal.limits, self.names, period,
+                             SafetySettings(factor, saturation))
 
     def _plant_config(self, period: float) -> PlantConfig:
         integrator = declare(self, 'integrator', 'rk4', 'rk4 (realistic) or zoh_exact (ideal: '
@@ -203,6 +230,18 @@ class PlantNode(Node):
         elif self.latest is None or stamp > self.latest[0]:
             self.latest = (stamp, tau)
             self.latest_wall = time.monotonic()
+
+    def _on_reset_safety(self, request, response):
+        response.success = self.plant.braked
+        if not self.plant.braked:
+            response.message = 'no safety stop to reset'
+            return response
+        response.message = f'brakes released after: {self.status.safety_reason}'
+        self.get_logger().warning(response.message)
+        self.monitor.reset()
+        self.plant.release()
+        self.status.safety_stop, self.status.safety_reason = False, ''
+        return response
 
     def _on_start(self, request, response):
         response.success = not self.started
@@ -302,7 +341,7 @@ class PlantNode(Node):
             why = self._hold_reason(stamp)
             if why is not None:
                 q, qd = self.plant.measure()
-                tau = hold_torque(self.nominal, q, qd, self.hold_damping)
+                tau = hold_torque(self.nominal, q, qd, self.hold_braking_time)
                 command_stamp, fresh = None, False
                 self.status.steps_held += 1
             else:
@@ -354,6 +393,12 @@ class PlantNode(Node):
         """Apply ``tau`` over the current step; lockstep publishes the next state at once,
         realtime at its tick."""
         result = self.plant.step(tau)
+        self.status.steps_braked += result.substeps == 0
+        if self.monitor is not None and not self.plant.braked:
+            reason = self.monitor.check(result.t + self.period_ns * 1e-9, self.plant.q,
+                                        self.plant.qd, result.at_stop, result.saturated)
+            if reason is not None:
+                self._safety_stop(reason)
         if result.saturated.any():
             self.status.steps_saturated += 1
             if self.status.steps_saturated == 1 or self.status.steps_saturated % 1000 == 0:
@@ -367,6 +412,14 @@ class PlantNode(Node):
             self._publish_state()
         if self.plant.k * self.period_ns % round(self.status_period * 1e9) == 0 and not self._done():
             self._publish_status()   # the last one comes from _finish
+
+    def _safety_stop(self, reason: str) -> None:
+        """Brake the arm and say why, at once (module docstring)."""
+        self.plant.brake()
+        self.status.safety_stop, self.status.safety_reason = True, reason
+        self.get_logger().error(f'{reason}: the arm is braked and held; torque commands are not '
+                                'applied until ~/reset_safety')
+        self._publish_status()
 
     # -- output -----------------------------------------------------------------------------
 

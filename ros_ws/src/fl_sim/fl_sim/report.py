@@ -92,6 +92,11 @@ def targets(results: Dict[str, dict]) -> List[Target]:
         found.append(Target('late or dropped messages (lockstep)', '0',
                             f'{late} late, {drops} dropped', late == 0 and drops == 0))
     found.extend(realtime_targets(results))
+    stops = {name: m.get('graph', {}).get('safety_stop') for name, m in results.items()}
+    stops = {name: why for name, why in stops.items() if why}
+    found.append(Target('safety stops (the arm braked by the plant\'s monitor)', 'none',
+                        '; '.join(f'{name}: {why}' for name, why in stops.items()) or 'none',
+                        not stops))
     return found
 
 
@@ -116,6 +121,9 @@ def realtime_targets(results: Dict[str, dict]) -> List[Target]:
                     commands['fresh_fraction'] >= REALTIME_FRESH),
              Target(*rows[2], f"{100 * commands['held_fraction']:.2f} %",
                     commands['held_fraction'] <= REALTIME_HELD)]
+    stopped = metrics.get('graph', {}).get('safety_stop')
+    if stopped:
+        return found + [Target(*rows[3], stopped, False)]
     ratios = tracking_ratios(results, 'realtime')
     if ratios is None:
         return found + [_not_run(*rows[3], 'realtime', 'nominal')]

@@ -49,7 +49,7 @@ def test_payload_recovery_and_real_time_factor():
 
 def test_targets_of_scenarios_not_run_are_listed_as_not_run():
     found = by_name({'nominal': metrics([1, 1, 1])})
-    assert [t.met for t in found.values()] == [None, None, None, False, True] + [None] * 4
+    assert [t.met for t in found.values()] == [None, None, None, False, True] + [None] * 4 + [True]
     assert found['tracking'].measured == 'needs scenario gp and nominal'
     assert found['payload recovery'].measured == 'needs scenario payload'
     no_step = by_name({'payload': metrics([1, 1, 1])})['payload recovery']
@@ -107,3 +107,11 @@ def test_the_readme_section_is_replaced_between_its_markers_only():
     new = replace_section(text, f'{README_BEGIN}\nnew\n{README_END}')
     assert new == f'intro\n{README_BEGIN}\nnew\n{README_END}\noutro\n'
     assert replace_section('plain\n', 'S') == 'plain\n\nS\n'
+
+
+def test_a_safety_stop_is_a_missed_target_listed_with_its_reason():
+    stopped = metrics([1, 1, 1])
+    stopped.setdefault('graph', {})['safety_stop'] = 'safety stop at t = 1.234 s: j1 at 2 rad/s'
+    found = by_name({'nominal': metrics([1, 1, 1]), 'gp': stopped})['safety stops']
+    assert found.met is False
+    assert found.measured == 'gp: safety stop at t = 1.234 s: j1 at 2 rad/s'

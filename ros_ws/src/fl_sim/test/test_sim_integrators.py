@@ -5,6 +5,7 @@ import pinocchio as pin
 import pytest
 
 from fl_learning.double_integrator import step
+from fl_learning.robot_model import RobotModel
 from fl_sim.chain_dynamics import SerialChain
 from fl_sim.friction import FrictionParameters, friction_torque
 from fl_sim.integrators import CHAIN_ROWS, rk4, rk4_chain, zoh_exact, zoh_exact_chain
@@ -74,8 +75,16 @@ def energy(model, q, qd):
     return model.kinetic_energy(q, qd) + model.potential_energy(q)
 
 
-def free_fall_energy(iiwa, friction_enabled, seconds=10.0):
-    plant = Plant(iiwa, PlantConfig(friction_enabled=friction_enabled, initial_q=POSE))
+def without_stops(arm):
+    """``arm`` with position limits too far away to reach: the free fall never hits a stop."""
+    model = pin.Model(arm.model)
+    model.lowerPositionLimit[:], model.upperPositionLimit[:] = -1e9, 1e9
+    return RobotModel(model)
+
+
+def free_fall_energy(iiwa, friction_enabled, seconds=10.0, stops=False):
+    arm = iiwa if stops else without_stops(iiwa)
+    plant = Plant(arm, PlantConfig(friction_enabled=friction_enabled, initial_q=POSE))
     model, zero = plant.true_model, np.zeros(7)
     energies, kinetic = [energy(model, plant.q, plant.qd)], [0.0]
     for _ in range(round(seconds / plant.config.period)):
@@ -102,4 +111,13 @@ def test_with_friction_energy_never_increases(iiwa):
     print(f'free fall with friction, 10 s: E {energies[0]:.3f} -> {energies[-1]:.3f} J, '
           f'largest one-step change {increase.max():.3e} J')
     assert increase.max() <= 1e-12 * abs(energies[0])
+    assert energies[-1] < energies[0] - 1.0
+
+
+def test_the_stops_take_energy_and_never_give_any(iiwa):
+    """The same fall on the iiwa's own limits: joints hit their stops (inelastic impacts). What
+    a step may gain is the potential energy of putting a joint back onto its stop from where
+    the step's integration took it, less than a step's travel."""
+    energies, _ = free_fall_energy(iiwa, friction_enabled=False, seconds=3.0, stops=True)
+    assert np.diff(energies).max() <= 1e-5 * abs(energies[0])
     assert energies[-1] < energies[0] - 1.0

@@ -1,4 +1,5 @@
-"""Plant: saturation, ground truth, encoder, payload, determinism, bad input, another arm."""
+"""Plant: saturation, ground truth, encoder, payload, determinism, bad input, hard stops, brakes,
+another arm."""
 
 import dataclasses
 
@@ -135,6 +136,10 @@ def test_bad_configuration_is_rejected(change, message):
 def test_bad_initial_state_and_payload_are_rejected(iiwa):
     with pytest.raises(ValueError, match='initial_q must have shape'):
         Plant(iiwa, PlantConfig(initial_q=np.zeros(6)))
+    beyond = Q0.copy()
+    beyond[1] = iiwa.limits.position_upper[1] + 1e-6
+    with pytest.raises(ValueError, match='beyond the position limits'):
+        Plant(iiwa, PlantConfig(initial_q=beyond))
     with pytest.raises(ValueError, match='mass must be > 0'):
         Payload(mass=0.0)
     with pytest.raises(ValueError, match='not physically consistent'):
@@ -149,3 +154,40 @@ def test_another_arm_with_a_perfect_model_holds_still_under_gravity_compensation
         np.testing.assert_allclose(result.qdd_start, 0, atol=1e-9)
         np.testing.assert_allclose(result.mismatch_torque, 0, atol=1e-9)
     np.testing.assert_allclose(plant.q, q0, atol=1e-9)
+
+
+def test_a_joint_driven_into_its_limit_stops_there_at_rest(iiwa):
+    """Full torque on joint 7 (the lightest link): it reaches its hard stop, and no step ever
+    shows a joint beyond its limits."""
+    upper = iiwa.limits.position_upper
+    plant = Plant(iiwa, PlantConfig(initial_q=Q0))
+    command = np.zeros(7)
+    stops = []
+    for _ in range(2000):
+        command[:] = plant.nominal.nonlinear_effects(plant.q, plant.qd)
+        command[6] = iiwa.limits.effort[6]
+        result = plant.step(command)
+        assert (plant.q <= upper).all() and (plant.q >= iiwa.limits.position_lower).all()
+        stops.append(result.at_stop[6])
+    first = stops.index(True)
+    assert first > 10 and np.mean(stops[first:]) > 0.9   # pushed against it from then on
+    assert plant.q[6] == upper[6] and plant.qd[6] == 0.0
+
+
+def test_braked_the_arm_stays_where_it_is_whatever_the_command(iiwa):
+    plant = Plant(iiwa, PlantConfig(initial_q=Q0, initial_qd=QD0))
+    for _ in range(10):
+        plant.step(np.zeros(7))
+    plant.brake()
+    held = plant.q.copy()
+    for _ in range(100):
+        result = plant.step(iiwa.limits.effort)
+        assert result.substeps == 0 and not result.saturated.any()
+        np.testing.assert_array_equal(result.tau_applied, 0.0)
+    np.testing.assert_array_equal(plant.q, held)
+    np.testing.assert_array_equal(plant.qd, 0.0)
+    with pytest.raises(ValueError, match='must be finite'):
+        plant.step(np.full(7, np.nan))
+    plant.release()
+    plant.step(plant.nominal.nonlinear_effects(plant.q, plant.qd) + 1.0)
+    assert np.abs(plant.qd).max() > 0.0

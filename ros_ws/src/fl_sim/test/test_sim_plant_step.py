@@ -23,7 +23,7 @@ def friction_reference(params, qd):
 
 class ReferencePlant:
     """The plant step written out plainly: saturation, RK4 (or the exact ZOH update) of
-    q̈ = pin.aba(q, q̇, τ − τ_f(q̇)), ground truth from pin.rnea of both models."""
+    q̈ = pin.aba(q, q̇, τ − τ_f(q̇)), the hard stops, ground truth from pin.rnea of both models."""
 
     def __init__(self, plant: Plant) -> None:
         self.plant, self.q, self.qd = plant, plant.q.copy(), plant.qd.copy()
@@ -54,6 +54,16 @@ class ReferencePlant:
                 a4 = self.acceleration(model, q_next + h * v3, v4, tau)
                 q_next = q_next + h / 6 * (v1 + 2 * v2 + 2 * v3 + v4)
                 qd_next = qd_next + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        lower, upper = nominal.limits.position_lower, nominal.limits.position_upper
+        stopped = (q_next < lower) | (q_next > upper)       # the hard stops: at the limit, at rest
+        q_next = np.clip(q_next, lower, upper)
+        if stopped.any():   # the impulse λ on the stopped joints S with q̇⁺_S = 0
+            mass = pin.crba(model.model, model.data, q_next)   # its upper triangle is M
+            inverse = np.linalg.inv(np.triu(mass) + np.triu(mass, 1).T)
+            S = np.flatnonzero(stopped)
+            impulse = np.linalg.solve(inverse[np.ix_(S, S)], qd_next[S])
+            qd_next = qd_next - inverse[:, S] @ impulse
+            qd_next[S] = 0.0
         friction = np.zeros_like(qd) if self.friction is None else friction_reference(self.friction, qd)
         mismatch = (pin.rnea(model.model, model.data, q, qd, start)
                     - pin.rnea(nominal.model, nominal.data, q, qd, start) + friction)
