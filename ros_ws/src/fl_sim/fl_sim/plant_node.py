@@ -338,8 +338,10 @@ class PlantNode(Node):
             deadline = max(tick, time.monotonic()) + self.command_deadline * period
             loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
                             deadline - time.monotonic())
-            why = self._hold_reason(stamp)
-            if why is not None:
+            why = None if self.plant.braked else self._hold_reason(stamp)   # braked: no torque
+            if self.plant.braked:
+                tau, command_stamp, fresh = np.zeros(self.nominal.n), None, False
+            elif why is not None:
                 q, qd = self.plant.measure()
                 tau = hold_torque(self.nominal, q, qd, self.hold_braking_time)
                 command_stamp, fresh = None, False
@@ -370,8 +372,8 @@ class PlantNode(Node):
         now = time.monotonic()
         if why is not None and now - self.hold_logged >= HOLD_LOG_PERIOD:
             self.hold_logged, self.hold_said = now, True
-            self.get_logger().warning(f'{why}: applying the safe hold command (nominal gravity + '
-                                      f'damping); {self.status.steps_held} steps held so far')
+            self.get_logger().warning(f'{why}: applying the safe hold command (nominal gravity, '
+                                      f'braking); {self.status.steps_held} steps held so far')
         elif why is None and self.hold_said:
             self.hold_said = False
             self.get_logger().info(f'torque commands resumed ({self.status.steps_held} steps '
