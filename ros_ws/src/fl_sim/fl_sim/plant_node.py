@@ -24,7 +24,8 @@ Modes:
   newest first (a history of one). The nodes sharing its process are served inside its
   schedule, between the ticks. It applies the safe hold command τ = ĝ(q) − M̂(q) q̇ / t_b
   (nominal gravity, braking to rest in ``hold_braking_time`` with the nominal inertia,
-  saturated; fl_sim.safe_hold) instead, counts the step as held and says so, when it has had no command for ``command_timeout``, or when the newest one answers a
+  saturated; fl_sim.safe_hold) instead, counts the step as held and says so, when it has
+  had no command for ``command_timeout``, or when the newest one answers a
   state more than ``max_command_age`` old: a torque computed for where the arm was then is no
   longer safe to apply (docs/architecture.md, Realtime).
 
@@ -118,7 +119,7 @@ class PlantNode(Node):
         self.period_ns = round(1e9 / rate)
         if self.hold_braking_time < 2.0 / rate:   # fl_sim.safe_hold: T / t_b < 2 at the least
             raise ConfigurationError(f'hold_braking_time {self.hold_braking_time:g} s is shorter '
-                                     f'than two periods of {rate:g} Hz: the hold would not be stable')
+                                     f'than two periods of {rate:g} Hz: the hold would be unstable')
         self.clock_period_ns = max(self.period_ns, round(clock_period * 1e9))
         self.batch_period_ns = max(self.period_ns, round(batch_period * 1e9))
         self.throttle_period_ns = round(throttle_period * 1e9)

@@ -1,4 +1,4 @@
-"""The drive's safe hold command, which the realtime plant applies when no torque command is usable.
+"""The drive's safe hold command: what the realtime plant applies when no torque command is usable.
 
     τ_hold = ĝ(q) − M̂(q) q̇ / t_b,   ĝ(q) = τ̂(q, 0, 0)   (the nominal model's gravity torque)
 

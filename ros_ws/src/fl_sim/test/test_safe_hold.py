@@ -21,7 +21,8 @@ def test_a_moving_arm_is_braked_and_the_torque_stays_within_the_effort_limits(ii
     np.testing.assert_allclose(hold_torque(iiwa, q, qd, 0.05),
                                gravity - iiwa.mass_matrix(q) @ qd / 0.05, atol=1e-12)
     fast = hold_torque(iiwa, q, np.full(7, 1e3), 0.05)
-    assert (np.abs(fast) <= iiwa.limits.effort).all() and (np.abs(fast) == iiwa.limits.effort).any()
+    effort = iiwa.limits.effort
+    assert (np.abs(fast) <= effort).all() and (np.abs(fast) == effort).any()
     with pytest.raises(ValueError, match='braking_time'):
         hold_torque(iiwa, q, qd, 0.0)
 

@@ -53,9 +53,9 @@ def test_saturation_trips_only_when_it_lasts(limits):
         0.019, np.zeros(2), np.zeros(2), CLEAR, saturated)
 
 
-@pytest.mark.parametrize('change, message', [({'velocity_factor': 0.0}, 'velocity_factor'),
-                                             ({'saturation_time': -1.0}, 'saturation_time'),
-                                             ({'velocity_factor': float('nan')}, 'velocity_factor')])
+@pytest.mark.parametrize('change, message', [
+    ({'velocity_factor': 0.0}, 'velocity_factor'), ({'saturation_time': -1.0}, 'saturation_time'),
+    ({'velocity_factor': float('nan')}, 'velocity_factor')])
 def test_bad_settings_are_refused(change, message):
     with pytest.raises(ValueError, match=message):
         SafetySettings(**change)
