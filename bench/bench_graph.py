@@ -30,7 +30,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
@@ -172,11 +172,11 @@ def run(quick: bool) -> dict:
                 ['figure', 'value'],
                 [['wall s per sim s', figures['wall_per_sim']],
                  ['steps applying a command answering a state <= 2 ms old (after 0.5 s)',
-                  f"{100 * commands['fresh_fraction']:.2f} %"],
-                 ['steps held', f"{100 * commands['held_fraction']:.2f} %"],
+                  percent(commands['fresh_fraction'])],
+                 ['steps held', percent(commands['held_fraction'])],
                  ['command age p50 / p99 / max [ms]',
-                  f"{commands['age_ms']['p50']:.0f} / {commands['age_ms']['p99']:.0f} / "
-                  f"{commands['age_ms']['max']:.0f}"],
+                  ' / '.join('-' if commands['age_ms'][key] is None else
+                             f"{commands['age_ms'][key]:.0f}" for key in ('p50', 'p99', 'max'))],
                  ['sim s run (safety stop: why)',
                   f"{realtime['sim_s']:.3f}" + (f" ({realtime['safety_stop']})"
                                                  if realtime['safety_stop'] else '')],
@@ -195,6 +195,11 @@ def run(quick: bool) -> dict:
             'must_show': must, 'cpu_count': os.cpu_count()}
 
 
+def percent(fraction: Optional[float]) -> str:
+    """A fraction as a percentage; '-' for none (a run stopped before it had steps to count)."""
+    return '-' if fraction is None else f'{100 * fraction:.2f} %'
+
+
 def must_show(lockstep: dict, to_pingpong: float, ceiling: float, realtime: dict,
               figures: dict, seconds: float, realtime_seconds: float) -> List[List[str]]:
     """[target, goal, measured, met] rows."""
@@ -210,10 +215,11 @@ def must_show(lockstep: dict, to_pingpong: float, ceiling: float, realtime: dict
         (f'realtime wall time for {realtime_seconds:g} s of sim', f'<= {20.2 * realtime_seconds / 20:g} s',
          f"{realtime['wall_s']:.2f} s", figures['wall_per_sim'] <= TARGETS['realtime_wall_per_sim']),
         (f'realtime steps applying a command answering a state <= {FRESH_AGE * 1e3:g} ms old',
-         '>= 99 %', f"{100 * commands['fresh_fraction']:.2f} %",
-         commands['fresh_fraction'] >= TARGETS['fresh_fraction']),
-        ('realtime steps held', '<= 1 %', f"{100 * commands['held_fraction']:.2f} %",
-         commands['held_fraction'] <= TARGETS['held_fraction']),
+         '>= 99 %', percent(commands['fresh_fraction']),
+         (commands['fresh_fraction'] or 0.0) >= TARGETS['fresh_fraction']),
+        ('realtime steps held', '<= 1 %', percent(commands['held_fraction']),
+         commands['held_fraction'] is not None
+         and commands['held_fraction'] <= TARGETS['held_fraction']),
         (f'realtime tracking RMS last {LAST:g} s / lockstep nominal FL, worst moving joint',
          '<= 20 %', (f"{100 * figures['worst_tracking_ratio']:.1f} %"
                      if not realtime['safety_stop'] else realtime['safety_stop']),
