@@ -85,17 +85,16 @@ def graph(directory: Path, name: str, seconds: float, **options) -> dict:
     bag = directory / f'{name}.mcap' if record else None
     result = run_graph(GraphOptions(duration=seconds, record=bag, run_dir=directory / name,
                                     progress=False, **options))
-    status = result.plant_status
-    stopped = status is not None and status.safety_stop
-    if result.exit_code != 0 and not stopped:
+    if result.exit_code != 0 and result.safety_stop is None:
         raise RuntimeError(f'graph {name} failed: {result.message}')
+    status = result.plant_status
     cpu = {n: c / result.sim_time for n, c in result.cpu_seconds.items()}
     return {'sim_s': result.sim_time, 'wall_s': result.wall_time,
             'real_time_factor': result.real_time_factor, 'cpu_s_per_sim_s': cpu,
             'cpu_total_s_per_sim_s': sum(cpu.values()), 'steps': status.steps,
             'deadline_misses': status.deadline_misses, 'commands_late': status.commands_late,
             'steps_held': status.steps_held, 'steps_saturated': status.steps_saturated,
-            'safety_stop': status.safety_reason if stopped else None,
+            'safety_stop': result.safety_stop,
             'bag': str(bag) if bag else None}
 
 

@@ -90,9 +90,7 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
     started = time.monotonic()
     ceiling = pingpong.measure(ceiling_seconds)
     result = run_graph(options)
-    status = result.plant_status
-    stopped = status is not None and status.safety_stop   # a result: the arm was braked
-    if result.exit_code != 0 and not stopped:
+    if result.exit_code != 0 and result.safety_stop is None:   # a stop is a result
         raise RuntimeError(f'scenario {scenario.name} failed: {result.message}')
     run = load_run(bag)
     metrics = analyze(run, last)
@@ -106,7 +104,7 @@ def run_scenario(scenario: Scenario, duration: float, seed: int, layout: str, ou
                         'cpu_s_per_sim_s': {n: c / result.sim_time
                                             for n, c in result.cpu_seconds.items()},
                         'cores': os.cpu_count(),
-                        'safety_stop': status.safety_reason if stopped else None,
+                        'safety_stop': result.safety_stop,
                         'pingpong_round_trips_per_s': ceiling['round_trips_per_s']}
     metrics['figures'] = [str(path.relative_to(out)) for path in figures]
     metrics['graph']['scenario_wall_s'] = time.monotonic() - started   # with ceiling and analysis

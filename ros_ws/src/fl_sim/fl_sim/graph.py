@@ -195,6 +195,12 @@ class GraphResult:
     def real_time_factor(self) -> float:
         return self.sim_time / self.wall_time if self.wall_time > 0 else 0.0
 
+    @property
+    def safety_stop(self) -> Optional[str]:
+        """Why the plant's safety monitor braked the arm and ended the run (None: it did not)."""
+        status = self.plant_status
+        return status.safety_reason if status is not None and status.safety_stop else None
+
 
 def node_parameters(options: GraphOptions) -> Dict[str, Dict[str, object]]:
     """Per-node parameters the options imply, before the user's files and overrides."""

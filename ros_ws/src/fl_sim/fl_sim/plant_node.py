@@ -395,9 +395,10 @@ class PlantNode(Node):
     def _step(self, tau: np.ndarray, command_stamp: Optional[int], fresh: bool) -> None:
         """Apply ``tau`` over the current step; lockstep publishes the next state at once,
         realtime at its tick."""
+        braked = self.plant.braked
         result = self.plant.step(tau)
-        self.status.steps_braked += result.substeps == 0
-        if self.monitor is not None and not self.plant.braked:
+        self.status.steps_braked += braked
+        if self.monitor is not None and not braked:
             reason = self.monitor.check(result.t + self.period_ns * 1e-9, self.plant.q,
                                         self.plant.qd, result.at_stop, result.saturated)
             if reason is not None:
