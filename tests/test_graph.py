@@ -155,7 +155,7 @@ def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, t
 
 def valid_state(msg) -> bool:
     return (tuple(msg.name) == JOINTS and len(msg.position) == len(JOINTS)
-            and all(math.isfinite(v) for v in (*msg.position, *msg.velocity)))
+            and all(math.isfinite(v) and abs(v) < 1e100 for v in (*msg.position, *msg.velocity)))
 
 
 def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_changes_nothing(
@@ -191,3 +191,6 @@ def test_malformed_input_on_every_subscribed_topic_is_refused_counted_and_change
     for topic, (_, _, nodes) in MALFORMED.items():
         for node in nodes:
             assert f'rejected {topic} (' in logs[node], f'{node} did not report {topic}'
+            if topic not in ('/fl/mismatch_model', '/fl/reference_trajectory'):   # no own bounds
+                assert f'rejected {topic} (out_of_bounds' in logs[node], \
+                    f'{node} did not report an absurd {topic}'

@@ -1,4 +1,5 @@
-"""Malformed messages for every topic a graph node subscribes to: NaN, wrong length, wrong names.
+"""Malformed messages for every topic a graph node subscribes to: NaN, wrong length, wrong names,
+and finite but absurd values (1e200, beyond every physical bound: fl_learning.input_bounds).
 
 Each is a well-formed ROS message that validation must refuse; stamps lie on the plant's grid
 inside the run, so only validation keeps them out. Shared by the injecting process
@@ -16,7 +17,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 JOINTS = tuple(f'iiwa_joint_{i}' for i in range(1, 8))
-KINDS = ('nan', 'length', 'names')
+KINDS = ('nan', 'length', 'names', 'absurd')
 STAMP = Time(sec=0, nanosec=500_000_000)
 PREVIEW_POINTS = 25
 
@@ -25,6 +26,8 @@ def _values(kind: str, size: int = len(JOINTS)) -> List[float]:
     values = [0.1] * size
     if kind == 'nan':
         values[0] = math.nan
+    if kind == 'absurd':
+        values[0] = 1e200
     if kind == 'length':
         values = values[:-1]
     return values
@@ -67,7 +70,10 @@ def learning_samples(kind: str) -> LearningSampleBatch:
 
 
 def mismatch_model(kind: str) -> MismatchModel:
-    """A one-point model of the arm (3 n inputs, no friction features) made invalid by ``kind``."""
+    """A one-point model of the arm (3 n inputs, no friction features) made invalid by ``kind``.
+    A model's numbers have no physical bound of their own (its prediction is checked where it is
+    used, fl_learning.controller): its absurd kind is its NaN one."""
+    kind = 'nan' if kind == 'absurd' else kind
     n = len(JOINTS)
     weights = _values(kind, n)
     term = KernelExpansion(dim=3 * n, signal_variance=[1.0] * n, length_scales=[1.0] * (3 * n * n),

@@ -14,6 +14,11 @@ state; with none such it answers no state until one comes (the newest then) and 
 missing a fresh command, holds the arm (fl_sim.plant_node). It takes the states newest-first (a
 history of one).
 
+Every input is validated against the arm's physical bounds (fl_learning.input_bounds), and no
+torque that is not finite or beyond 10x the effort limits is sent: the command goes out without
+its compensation, or as nominal gravity, counted (ControllerStatus.commands_replaced) and logged
+(fl_learning.controller).
+
 Service ``~/set_compensation`` (std_srvs/SetBool): add f, or command nominal FL (eq. 6).
 """
 
@@ -37,6 +42,7 @@ from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import ModelReading, Wire
 
 
@@ -62,11 +68,12 @@ class ControllerNode(Node):
         self.model = nominal_model(self)
         self.names = list(self.model.joint_names)
         self.n = self.model.n
-        self.wire = Wire(self.names)
-        self.core = CompensatedFL(self.model)
+        self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
+        self.core = CompensatedFL(self.model, effort_bound=self.wire.bounds.effort)
         self.core.compensation = compensation
 
         self.rejections = RejectionCounter(self.get_logger().warning)
+        self.fallbacks = RejectionCounter(self.get_logger().error)   # its own unsafe torques
         self.plans: Dict[int, Tuple[int, int, np.ndarray]] = {}   # valid_from -> (valid_for,
                                                                   # command stamp, q̈_d)
         self.versions: Dict[int, ModelReading] = {}          # valid_from -> model version
@@ -173,6 +180,9 @@ class ControllerNode(Node):
         began = time.perf_counter()
         self.core.compensator = None if self.version is None else self.version.model
         step = self.core.command(q, qd, plan[1])
+        if step.fallback:
+            self.fallbacks.reject('the computed torque', 'unsafe', step.fallback)
+            self.status.commands_replaced += 1
         self.command_pub.publish(self.wire.encode_torque(
             header__stamp=stamp, effort=step.torque.tau, effort_nominal=step.torque.tau_nominal,
             compensation=step.compensation, qdd_desired=plan[1], acceleration_stamp=plan[0],

@@ -35,6 +35,7 @@ from fl_learning.settings import LearningSettings
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Command, Transition, TransitionPairer
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 
 
@@ -52,7 +53,7 @@ class DatasetNode(Node):
                                                     'DatasetStatus period [sim s]', (0.001, 10.0)))
         self.model: RobotModel = nominal_model(self)
         self.names = list(self.model.joint_names)
-        self.wire = Wire(self.names)
+        self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
         self.period_ns = round(1e9 / rate)
         self.period = self.period_ns * 1e-9
         self.pairer = TransitionPairer(self.period_ns, round(horizon * 1e9))

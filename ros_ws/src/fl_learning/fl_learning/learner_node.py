@@ -39,6 +39,7 @@ from fl_learning.robot_description import nominal_model
 from fl_learning.settings import SPARSE_CAPACITY, LearningSettings, build_learner
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 
 
@@ -65,7 +66,7 @@ class LearnerNode(Node):
                                                     'LearnerStatus period [sim s]', (0.001, 10.0)))
         self.model = nominal_model(self)
         self.names = list(self.model.joint_names)
-        self.wire = Wire(self.names)
+        self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
         self.period_ns = round(1e9 / settings.rate)
         self.gp = settings.gp
         loaded = None

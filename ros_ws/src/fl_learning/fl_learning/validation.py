@@ -43,6 +43,19 @@ def finite_vector(field: str, values: Sequence[float], length: int,
     return array
 
 
+def within(field: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``values`` (already a float array) if lower ≤ values ≤ upper element-wise (broadcast),
+    else InvalidInput ``'out_of_bounds'`` naming the first entry outside."""
+    outside = (values < lower) | (values > upper)
+    if outside.any():
+        worst = int(np.flatnonzero(outside.ravel())[0])
+        low = np.broadcast_to(lower, values.shape).ravel()[worst]
+        high = np.broadcast_to(upper, values.shape).ravel()[worst]
+        raise InvalidInput('out_of_bounds', f'{field}[{worst}] = {values.ravel()[worst]:.6g} is '
+                           f'outside [{low:.6g}, {high:.6g}]')
+    return values
+
+
 def same_names(field: str, names: Sequence[str], expected: Sequence[str]) -> None:
     """Joint names must be exactly ``expected``, in order (arrays are matched by position)."""
     if list(names) != list(expected):

@@ -24,7 +24,8 @@ from fl_learning import gp
 from fl_learning.conversions import duration_msg, stamp_ns, time_msg, to_field
 from fl_learning.fixed_layout import FixedBatchLayout, FixedLayout
 from fl_learning.transitions import Applied, State
-from fl_learning.validation import InvalidInput, finite_vector, same_names
+from fl_learning.input_bounds import InputBounds
+from fl_learning.validation import InvalidInput, finite_vector, same_names, within
 
 
 @dataclass(frozen=True)
@@ -93,11 +94,15 @@ class Wire:
     """Codecs of the graph's loop messages for a robot with joints ``names`` (module docstring).
 
     :param preview_points: points of a reference preview (its fixed length).
+    :param bounds: the physical bounds every read field must be within
+        (fl_learning.input_bounds); None: finite is enough.
     """
 
-    def __init__(self, names: Sequence[str], preview_points: int = 1) -> None:
+    def __init__(self, names: Sequence[str], preview_points: int = 1,
+                 bounds: Optional[InputBounds] = None) -> None:
         self.names = list(names)
         n = self.n = len(self.names)
+        self.bounds = bounds
         zeros = [0.0] * n
         self.joint_state = FixedLayout(
             JointState(name=self.names, position=zeros, velocity=zeros, effort=zeros),
@@ -191,8 +196,8 @@ class Wire:
             values = {'header.stamp': stamp_ns(msg.header.stamp), 'position': msg.position,
                       'velocity': msg.velocity}
         return State(values['header.stamp'],
-                     finite_vector('JointState.position', values['position'], self.n),
-                     finite_vector('JointState.velocity', values['velocity'], self.n))
+                     self._positions('JointState.position', values['position'], self.n),
+                     self._vector('JointState.velocity', values['velocity'], 'velocity'))
 
     def read_torque(self, data: bytes) -> TorqueReading:
         values, msg = self.torque_command.read(data)
@@ -200,10 +205,10 @@ class Wire:
             same_names('TorqueCommand.name', msg.name, self.names)
             values = {'header.stamp': stamp_ns(msg.header.stamp), 'effort': msg.effort,
                       'qdd_desired': msg.qdd_desired, 'compensation': msg.compensation}
-        return TorqueReading(values['header.stamp'],
-                             finite_vector('TorqueCommand.effort', values['effort'], self.n),
-                             finite_vector('TorqueCommand.qdd_desired', values['qdd_desired'], self.n),
-                             finite_vector('TorqueCommand.compensation', values['compensation'], self.n))
+        return TorqueReading(
+            values['header.stamp'], self._vector('TorqueCommand.effort', values['effort'], 'effort'),
+            self._vector('TorqueCommand.qdd_desired', values['qdd_desired'], 'acceleration'),
+            self._vector('TorqueCommand.compensation', values['compensation'], 'effort'))
 
     def read_samples(self, data: bytes) -> Tuple[List[SampleReading], List[InvalidInput]]:
         """The samples of a LearningSampleBatch, each validated on its own: (the valid ones in
@@ -235,11 +240,12 @@ class Wire:
             return SampleReading(stamp, next_stamp, False, None, None)
         if 'name' in values:
             same_names('LearningSample.name', values['name'], self.names)
-        x = np.concatenate([finite_vector('LearningSample.q', values['q'], self.n),
-                            finite_vector('LearningSample.qd', values['qd'], self.n),
-                            finite_vector('LearningSample.qdd_gramian', values['qdd_gramian'], self.n)])
+        x = np.concatenate([
+            self._positions('LearningSample.q', values['q'], self.n),
+            self._vector('LearningSample.qd', values['qd'], 'velocity'),
+            self._vector('LearningSample.qdd_gramian', values['qdd_gramian'], 'acceleration')])
         return SampleReading(stamp, next_stamp, True, x,
-                             finite_vector('LearningSample.target', values['target'], self.n))
+                             self._vector('LearningSample.target', values['target'], 'effort'))
 
     def read_applied(self, data: bytes) -> List[Applied]:
         """The steps of an AppliedCommandBatch, in its order.
@@ -326,7 +332,8 @@ class Wire:
         if values['valid_for'] <= 0:
             raise InvalidInput('duration', f'valid_for must be > 0, got {values["valid_for"]} ns')
         return PlanReading(values['header.stamp'], values['valid_from'], values['valid_for'],
-                           finite_vector('AccelerationCommand.qdd_desired', values['qdd_desired'], self.n))
+                           self._vector('AccelerationCommand.qdd_desired', values['qdd_desired'],
+                                        'acceleration'))
 
     def read_preview(self, data: bytes) -> PreviewReading:
         """A preview of any number of points (the fast path: ``preview_points``)."""
@@ -344,8 +351,25 @@ class Wire:
         size, shape = points * self.n, (points, self.n)
         return PreviewReading(
             values['header.stamp'], values['period'],
-            finite_vector('ReferencePreview.positions', values['positions'], size).reshape(shape),
-            finite_vector('ReferencePreview.velocities', values['velocities'], size).reshape(shape))
+            self._positions('ReferencePreview.positions', values['positions'], size).reshape(shape),
+            self._vector('ReferencePreview.velocities', values['velocities'], 'velocity',
+                         points).reshape(shape))
+
+    def _vector(self, field: str, values, kind: str, points: int = 1) -> np.ndarray:
+        """``values`` of ``points`` joint vectors, finite and within the ``kind`` bound."""
+        bound = None if self.bounds is None else getattr(self.bounds, kind)
+        if bound is not None and points > 1:
+            bound = np.tile(bound, points)
+        return finite_vector(field, values, points * self.n, bound)
+
+    def _positions(self, field: str, values, size: int) -> np.ndarray:
+        """``size`` positions (whole joint vectors), finite and within the position bounds."""
+        array = finite_vector(field, values, size)
+        if self.bounds is None:
+            return array
+        points = array.reshape(-1, self.n)
+        within(field, points, self.bounds.position_lower, self.bounds.position_upper)
+        return array
 
 
 def _array(values) -> np.ndarray:

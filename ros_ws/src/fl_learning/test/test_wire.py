@@ -208,3 +208,48 @@ def test_a_bad_model_version_is_refused_with_its_kind(damage, kind):
     with pytest.raises(InvalidInput) as error:
         wire.read_model(serialize_message(msg))
     assert error.value.kind == kind
+
+
+def bounded_wire(points: int = 1) -> Wire:
+    from fl_learning.input_bounds import InputBounds
+    from fl_learning.robot_model import JointLimits
+    ones = np.ones(7)
+    return Wire(JOINTS, points, InputBounds.from_limits(JointLimits(-2 * ones, 3 * ones, ones,
+                                                                    np.full(7, 50.0))))
+
+
+@pytest.mark.parametrize('change, field', [
+    ({'position': 3.2}, 'JointState.position[2]'), ({'position': -2.2}, 'JointState.position[2]'),
+    ({'velocity': 1e200}, 'JointState.velocity[2]'), ({'velocity': -10.5}, 'JointState.velocity[2]')])
+def test_a_finite_but_absurd_state_is_out_of_bounds_and_a_bounded_one_is_read(change, field):
+    """Limits [-2, 3] rad, 1 rad/s: positions within 0.1 rad of them, velocities within 10x."""
+    wire = bounded_wire()
+    q, qd = np.zeros(7), np.zeros(7)
+    q[:2], qd[:2] = (3.09, -2.09), (9.9, -9.9)
+    np.testing.assert_array_equal(wire.read_state(wire.encode_state(0, q, qd, np.zeros(7))).q, q)
+    for name, value in change.items():
+        {'position': q, 'velocity': qd}[name][2] = value
+    with pytest.raises(InvalidInput) as error:
+        wire.read_state(wire.encode_state(0, q, qd, np.zeros(7)))
+    assert error.value.kind == 'out_of_bounds' and error.value.detail.startswith(field)
+
+
+def test_absurd_torques_accelerations_samples_and_previews_are_out_of_bounds():
+    wire, zero = bounded_wire(points=2), np.zeros(7)
+    torque = dict(header__stamp=0, effort=np.full(7, 499.0), effort_nominal=zero,
+                  compensation=zero, qdd_desired=np.full(7, 1.9e5))
+    assert wire.read_torque(wire.encode_torque(**torque)).stamp == 0   # 10 x 50 N m, 2e5 rad/s²
+    for name, value in (('effort', 501.0), ('compensation', -1e200), ('qdd_desired', 2.1e5)):
+        with pytest.raises(InvalidInput, match=f'TorqueCommand.{name}') as error:
+            wire.read_torque(wire.encode_torque(**{**torque, name: np.full(7, value)}))
+        assert error.value.kind == 'out_of_bounds'
+    plan = dict(header__stamp=0, valid_from=0, valid_for=5_000_000, qdd_desired=np.full(7, 1e200))
+    with pytest.raises(InvalidInput, match='AccelerationCommand.qdd_desired'):
+        wire.read_plan(wire.encode_plan(**plan))
+    sample = {**sample_fields(0, 1_000_000), 'target': np.full(7, 1e200)}
+    readings, rejected = wire.read_samples(wire.encode_samples(0, [sample_fields(0, 1_000_000), sample]))
+    assert len(readings) == 1 and [e.kind for e in rejected] == ['out_of_bounds']
+    far = np.tile(np.linspace(-1, 1, 7), (2, 1))
+    far[1, 6] = 3.5
+    with pytest.raises(InvalidInput, match=r'ReferencePreview.positions\[13\]'):
+        wire.read_preview(wire.encode_preview(0, 5_000_000, far, np.zeros((2, 7))))

@@ -34,6 +34,7 @@ from fl_learning.robot_description import nominal_model
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import State
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 from fl_mpc.pipeline import PlanStatus
 from fl_mpc.preview import PreviewWindow
@@ -56,7 +57,8 @@ class MpcNode(Node):
                                     'for the preview of a tick', (0.01, 3600.0))
         model = nominal_model(self)
         self.names = list(model.joint_names)
-        self.wire = Wire(self.names, settings.preview_points)   # the fast path of its previews
+        self.wire = Wire(self.names, settings.preview_points,
+                         InputBounds.from_limits(model.limits))   # the fast path of its previews
         self.period_ns = settings.period_ns
         try:
             self.planner = build_planner(model.limits, settings)

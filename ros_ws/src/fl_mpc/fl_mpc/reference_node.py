@@ -30,6 +30,7 @@ from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 from fl_mpc.preview import PreviewWindow
 from fl_mpc.reference import SinusoidalReference, TrajectoryReference
@@ -57,7 +58,7 @@ class ReferenceNode(Node):
         model = nominal_model(self)
         self.names = list(model.joint_names)
         self.limits = model.limits
-        self.wire = Wire(self.names, self.preview_points)
+        self.wire = Wire(self.names, self.preview_points, InputBounds.from_limits(model.limits))
         try:
             self.reference = (SinusoidalReference.paper_task() if task == 'paper'
                               else SinusoidalReference(np.array(initial), np.array(amplitude),

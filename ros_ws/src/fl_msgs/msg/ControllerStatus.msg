@@ -15,3 +15,5 @@ float64 predict_time_us           # last evaluation of f [µs]
 float64 predict_time_us_p99       # over the last status period [µs]
 uint64 inputs_rejected            # states, accelerations and models refused by validation
 string last_rejection             # reason of the most recent rejection ("" if none)
+uint64 commands_replaced          # commands whose torque was not finite or beyond 10x the effort
+                                  # limits: sent without the compensation, or as nominal gravity

@@ -62,6 +62,7 @@ from fl_learning.robot_model import RobotModel
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
+from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 from fl_sim.description import iiwa7_urdf
 from fl_sim.encoder import EncoderNoise
@@ -127,7 +128,7 @@ class PlantNode(Node):
             raise ConfigurationError(f'throttle_period {throttle_period:g} s is not a whole number '
                                      f'of periods of {rate:g} Hz')
         self.names = list(self.nominal.joint_names)
-        self.wire = Wire(self.names)
+        self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.nominal.limits))
         self.monitor = self._safety_monitor(1.0 / rate)
 
         self.state_pub = create_publisher(self, JointState, topics.JOINT_STATES, qos.LOOP)

@@ -5,7 +5,8 @@ watches the true joint state after every step and trips once
 
 * a joint reached its position limit: it ran into the plant's hard stop (fl_sim.plant), moving
   outwards, q_j = q_min,j or q_max,j;
-* a joint moved faster than its velocity limit allows: |q̇_j| > ``velocity_factor`` · q̇_max,j;
+* a joint moved faster than its velocity limit allows: |q̇_j| > ``velocity_factor`` · q̇_max,j
+  (none where the URDF gives no velocity limit);
 * the drive saturated a torque for ``saturation_time`` without a break: |τ_cmd,j| > τ_max,j on
   some joint at every step of it (the controller asks for what the arm cannot give).
 
@@ -18,6 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from fl_learning.input_bounds import given
 from fl_learning.robot_model import JointLimits
 
 
@@ -48,7 +50,7 @@ class SafetyMonitor:
         self.names = list(names)
         self.limits = limits
         self.settings = settings
-        self.velocity_bound = settings.velocity_factor * limits.velocity
+        self.velocity_bound = settings.velocity_factor * given(limits.velocity)
         self.saturation_steps = max(1, int(np.ceil(settings.saturation_time / period - 1e-9)))
         self.saturated_for = 0   # steps in a row with a saturated torque
         self.reason: Optional[str] = None
