@@ -87,7 +87,7 @@ class DatasetNode(Node):
             return self._reject(topics.TORQUE_COMMAND, error)
         self.status.commands_received += 1
         self._publish(self.pairer.add_command(Command(reading.stamp, reading.qdd_desired,
-                                                      reading.compensation)))
+                                                      reading.compensation, reading.effort)))
 
     def _on_applied(self, data: bytes) -> None:
         try:
@@ -125,7 +125,8 @@ class DatasetNode(Node):
         start, end, command = transition.start, transition.end, transition.command
         began = time.perf_counter()
         values = transition_values(self.model, start.q, start.qd, end.q, end.qd,
-                                   command.qdd_desired, command.compensation, self.period)
+                                   command.qdd_desired, command.compensation, self.period,
+                                   command.effort if transition.stale else None)
         self.status.estimate_time_us = (time.perf_counter() - began) * 1e6
         return values
 

@@ -8,6 +8,17 @@ One transition x_i → x_{i+1} under the command (q̈_d,i, f_i) gives the paper'
 With the true mean acceleration q̈_i, Y_i = f*_i + M̂(q_i)(q̈_i − q̈_g,i), where f*_i is the mismatch
 torque over the step: exact without noise.
 
+Stale commands (realtime). The drive may apply over step i a command j < i, computed at x_j:
+τ_j = M̂(q_j) q̈_d,j + η̂(q_j, q̇_j) + f_j. The arm obeys τ_j = M(q_i) q̈ + η(x_i) + τ_f at x_i,
+so the mismatch at x_i is f*_i = τ_j − M̂(q_i) q̈_i − η̂(x_i), and the sample takes
+
+    Y_i = τ_j − τ̂(q_i, q̇_i, q̈_g,i)        (τ̂ the nominal inverse dynamics, one RNEA pass)
+
+which is eq. 12 when j = i (τ_i − M̂ q̈_g − η̂ = M̂(q̈_d − q̈_g) + f). Eq. 12 with the stale q̈_d,j
+and f_j instead would carry M̂(q_i) q̈_d,j + η̂(x_i) − τ_j: up to 0.44 N m on the iiwa's joint 2
+for a 10 ms old command. Only stale steps take this form, so a lockstep run's samples are eq.
+12's bit for bit. (A saturated step is unusable either way: τ_j is not what the drive applied.)
+
 Encoder noise. Measured q̇_i = q̇_i^true + ε_i (σ [rad/s], independent per step) puts
 (ε_{i+1} − ε_i)/T into q̈_g,i (√2 σ/T: 1.4 rad/s² for σ = 1e-3 rad/s at 1 kHz, as large as the
 acceleration error learning must remove) and −M̂ times the same noise into Y_i. One transition
@@ -47,6 +58,7 @@ import numpy as np
 from fl_learning.feedback_linearization import learning_target
 from fl_learning.gramian import gramian_acceleration
 from fl_learning.robot_model import RobotModel
+from fl_learning.validation import finite_vector
 
 BEFORE_FIRST = 'window reaches before the first transition'
 
@@ -84,14 +96,20 @@ class SampleValues:
 
 def transition_values(model: RobotModel, q_k: np.ndarray, qd_k: np.ndarray, q_next: np.ndarray,
                       qd_next: np.ndarray, qdd_desired: np.ndarray, compensation: np.ndarray,
-                      period: float) -> SampleValues:
-    """One transition's sample: its start state x_k, q̈_g,k (eqs. 19–21) and Y_k (eq. 12).
+                      period: float, stale_effort: Optional[np.ndarray] = None) -> SampleValues:
+    """One transition's sample: its start state x_k, q̈_g,k (eqs. 19–21) and Y_k (eq. 12, or
+    with ``stale_effort`` — the τ_j of a command computed at an older state — the stale form of
+    the module docstring).
 
     :param period: T [s] of the transition.
     :raises ValueError: on non-finite or mis-shaped arrays, or a non-positive period.
     """
     qdd_gramian = gramian_acceleration(q_k, qd_k, q_next, qd_next, period)
-    target = learning_target(model, q_k, qdd_desired, qdd_gramian, compensation)
+    if stale_effort is None:
+        target = learning_target(model, q_k, qdd_desired, qdd_gramian, compensation)
+    else:
+        target = (finite_vector('stale_effort', stale_effort, model.n)
+                  - model.inverse_dynamics(q_k, qd_k, qdd_gramian))
     return SampleValues(np.asarray(q_k, float), np.asarray(qd_k, float), np.asarray(qdd_desired, float),
                         qdd_gramian, np.asarray(compensation, float), target)
 

@@ -34,11 +34,13 @@ class State:
 
 @dataclass(frozen=True)
 class Command:
-    """The learning-relevant part of a torque command answering the state at ``stamp``."""
+    """The learning-relevant part of a torque command answering the state at ``stamp``: its
+    q̈_d [rad/s²], f and τ [N m]."""
 
     stamp: int
     qdd_desired: np.ndarray
     compensation: np.ndarray
+    effort: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,12 @@ class Transition:
     command: Optional[Command]
     usable: bool
     reason: str
+
+    @property
+    def stale(self) -> bool:
+        """The command applied answers an older state than the transition's start (realtime:
+        the drive held it): its q̈_d and f were computed for that state, not for x_k."""
+        return self.command is not None and self.command.stamp != self.start.stamp
 
 
 class TransitionPairer:

@@ -12,7 +12,7 @@ T = 1_000_000
 
 def parts(k: int, command_stamp, saturated=False):
     state = State(k * T, np.full(2, k), np.full(2, -k))
-    return state, Command(k * T, np.full(2, 10.0 + k), np.full(2, 0.1 * k)), \
+    return state, Command(k * T, np.full(2, 10.0 + k), np.full(2, 0.1 * k), np.full(2, 5.0 + k)), \
         Applied(k * T, command_stamp, saturated)
 
 

@@ -1,5 +1,7 @@
 """The chain on the real iiwa model: plant → Gramian → learning target → compensation (eqs. 6–13)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -175,3 +177,28 @@ def test_bad_arguments_are_rejected(iiwa, iiwa_task):
     with pytest.raises(ValueError, match='qdd_source output must have shape'):
         run_closed_loop(plant, CompensatedFL(iiwa), None, lambda k, t, q, qd: np.zeros(6), 10)
     assert plant.k == 0
+
+
+def test_a_stale_command_s_target_is_the_true_mismatch_where_eq_12_is_biased(iiwa, iiwa_task):
+    """The drive applies over step 10 the command computed at x_0 (realtime: held for 10 ms):
+    Y = τ_0 − τ̂(x_10, q̈_g) is the mismatch the arm has at x_10 (zoh_exact: q̈_g is the step's
+    exact acceleration); eq. 12 with that command's q̈_d and f is off (0.54 N m when written,
+    the arm moving at 0.8 rad/s on every joint)."""
+    from fl_learning.sample_window import transition_values
+    moving = dataclasses.replace(start(iiwa_task, integrator='zoh_exact'),
+                                 initial_qd=np.full(7, 0.8))
+    plant = Plant(iiwa, moving)
+    law, qdd_desired = CompensatedFL(iiwa), np.full(7, 0.5)
+    stale = law.command(*plant.measure(), qdd_desired).torque.tau   # computed at x_0
+    for _ in range(10):
+        plant.step(law.command(*plant.measure(), qdd_desired).torque.tau)
+    q, qd = plant.measure()
+    truth = plant.step(stale).mismatch_torque
+    q_next, qd_next = plant.measure()
+    zero = np.zeros(7)
+    unbiased = transition_values(iiwa, q, qd, q_next, qd_next, qdd_desired, zero, 1e-3, stale)
+    eq_12 = transition_values(iiwa, q, qd, q_next, qd_next, qdd_desired, zero, 1e-3)
+    print(f'|Y - mismatch|: {np.abs(unbiased.target - truth).max():.2e} N m stale form, '
+          f'{np.abs(eq_12.target - truth).max():.2e} N m eq. 12')
+    np.testing.assert_allclose(unbiased.target, truth, atol=1e-6)
+    assert np.abs(eq_12.target - truth).max() > 0.1
