@@ -28,14 +28,23 @@ Here the graph's nodes create their publishers and subscriptions through this mo
   another process appear on such a topic (:func:`check`, between callbacks), the subscription
   goes back to the middleware (a few messages around the switch may then arrive twice; the nodes
   take a message of a stamp once).
+
+A subscription's callback never takes its node down: an exception it raises (any but a
+shutdown or a peer timeout, which end the node on purpose) is contained, counted in the node's
+``rejections`` (fl_learning.rejections; kind ``exception``) and logged with its traceback the
+first time; the node goes on with the next message.
 """
 
 import collections
+import traceback
 import weakref
 from typing import Any, Callable, Deque, Dict, List, Optional, Tuple
 
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from fl_learning.rejections import RejectionCounter
 
 Tap = Callable[[Any], None]
 """Takes a published message: serialized bytes, or a message object."""
@@ -103,6 +112,7 @@ class LocalSubscription:
 
     def __init__(self, node: Node, message_type: type, topic: str,
                  callback: Callable[[bytes], None], qos: QoSProfile, control_path: bool) -> None:
+        callback = contained(node, node.resolve_topic_name(topic), callback)
         self.node, self.message_type, self.callback, self.qos = node, message_type, callback, qos
         self.ready = _CONTROL_PATH_READY if control_path else _READY
         self.subscription = node.create_subscription(message_type, topic, callback, qos, raw=True)
@@ -138,6 +148,27 @@ class LocalSubscription:
     def _queue(self, message: Any) -> None:
         self.pending.append(message)
         self.ready.append(self)
+
+
+def contained(node: Node, topic: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+    """``callback`` with its exceptions contained (module docstring)."""
+    def call(message: Any) -> None:
+        try:
+            callback(message)
+        except ExternalShutdownException:
+            raise
+        except Exception as error:   # a message must not end the node
+            from fl_learning.node_runtime import PeerTimeout   # it imports this module
+            if isinstance(error, PeerTimeout):
+                raise
+            errors = getattr(node, 'rejections', None)
+            if not isinstance(errors, RejectionCounter):
+                errors = node.rejections = RejectionCounter(node.get_logger().error)
+            if not errors.counts[(topic, 'exception')]:
+                node.get_logger().error(f'{topic}: a message raised, contained:\n'
+                                        f'{traceback.format_exc()}')
+            errors.reject(topic, 'exception', f'{type(error).__name__}: {error}')
+    return call
 
 
 def create_subscription(node: Node, message_type: type, topic: str,

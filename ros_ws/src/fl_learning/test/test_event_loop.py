@@ -91,3 +91,24 @@ def test_a_subscription_bound_late_gets_what_a_transient_local_publisher_kept(no
     while intra_process.deliver():
         pass
     assert [m.data for m in received] == ['second']
+
+
+def test_a_callback_that_raises_is_contained_counted_and_the_next_message_served(node):
+    received = []
+
+    def fragile(message) -> None:
+        if message.data == 'bad':
+            raise ZeroDivisionError('division by zero in the callback')
+        received.append(message.data)
+
+    local = intra_process.create_publisher(node, String, 'fragile', qos.LOOP)
+    intra_process.create_subscription(node, String, 'fragile', fragile, qos.LOOP)
+    assert intra_process.bind([node]) == ['event_loop_probe: /fragile']
+    for data in ('good', 'bad', 'bad', 'after'):
+        local.publish(String(data=data))
+    while intra_process.deliver():
+        pass
+    assert received == ['good', 'after']
+    assert node.rejections.counts[('/fragile', 'exception')] == 2
+    assert node.rejections.last_reason == \
+        '/fragile: ZeroDivisionError: division by zero in the callback'
