@@ -12,7 +12,12 @@ between; and ``spin_once`` runs at most one callback, so conditions are re-check
 message. Services, parameters and the ``/clock`` time source run in the same thread as the
 subscriptions, between two messages. Messages the process's own nodes publish to each other
 without the middleware (fl_learning.intra_process) are delivered first, one per call, in the
-order they were published.
+order they were published, with one exception: after a control-path message (realtime: the
+state a controller answers, the command a plant applies) the middleware has a turn, one ready
+event if there is one, before the rest of the process's own traffic. Otherwise what arrives from
+other processes for the loop (the MPC's acceleration commands, the learner's model versions)
+waits until that traffic is served, which in a busy 1 kHz loop is steps later (measured: half the
+realtime commands computed from an ended plan, the arm unstable).
 
 A stop request (SIGINT/SIGTERM counted by :mod:`fl_learning.stop_request`) ends the loops between
 two callbacks; :func:`drain` then serves what has already arrived, so that the answer to a last
@@ -38,6 +43,7 @@ class EventLoop:
         self._nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
         self._context = self._nodes[0].context
         self._executor = EventsExecutor(context=self._context)
+        self._middleware_turn = False   # a control-path message was served since its last turn
         for node in self._nodes:
             self._executor.add_node(node)
 
@@ -51,8 +57,15 @@ class EventLoop:
             self._serve_one(timeout)
 
     def _serve_one(self, timeout: float) -> None:
-        """A message of the process's own nodes, else one of the middleware's events."""
-        if not intra_process.deliver():
+        """A control-path message of the process's own nodes; else, once after those, a ready
+        event of the middleware; else another message of the process's nodes; else one of the
+        middleware's events, waited for up to ``timeout``."""
+        if intra_process.deliver_control_path():
+            self._middleware_turn = True
+        elif self._middleware_turn:
+            self._middleware_turn = False
+            self._executor.spin_once(timeout_sec=0.0)
+        elif not intra_process.deliver():
             self._executor.spin_once(timeout_sec=max(0.0, min(timeout, SLICE)))
 
     def spin_until(self, done: Callable[[], bool], timeout: Optional[float]) -> bool:

@@ -205,12 +205,21 @@ def check(nodes: List[Node]) -> List[str]:
 def deliver() -> bool:
     """Run the callback of the oldest message queued in this process for a control-path
     subscription, else of the oldest queued for another; False if none is."""
-    for ready in (_CONTROL_PATH_READY, _READY):
-        while ready:
-            subscription = ready.popleft()
-            if subscription.pending:   # a newest-only subscription may have dropped older ones
-                subscription.callback(subscription.pending.popleft())
-                return True
+    return deliver_control_path() or _deliver_from(_READY)
+
+
+def deliver_control_path() -> bool:
+    """Run the callback of the oldest message queued in this process for a control-path
+    subscription; False if none is."""
+    return _deliver_from(_CONTROL_PATH_READY)
+
+
+def _deliver_from(ready: Deque['LocalSubscription']) -> bool:
+    while ready:
+        subscription = ready.popleft()
+        if subscription.pending:   # a newest-only subscription may have dropped older ones
+            subscription.callback(subscription.pending.popleft())
+            return True
     return False
 
 
