@@ -8,9 +8,10 @@ fl_learning.learning). Per state that is one RNEA pass and one O(M) evaluation o
 Lockstep: before answering x_k it waits (``peer_timeout``) for the acceleration command and, with
 ``compensation`` on, the model version valid at t_k; a missing peer stops the node with an error
 naming it. Realtime: it answers the newest state at once with the newest model version it has
-and the newest acceleration command that has begun, even one whose period has ended (the MPC
-late: its plan is still the best there is) as long as it ended at most ``max_plan_age`` before the
-state; with none such it answers no state until one comes (the newest then) and the plant,
+and the newest acceleration command that has begun; when its period has ended (the MPC late), it
+goes on with the command's following rows, the plan's q̈_d for the periods after (a plan is a
+function of time, fl_mpc.pipeline), up to ``max_plan_age`` after the first period ended and as
+far as the plan reaches; with none such it answers no state until one comes (the newest then) and the plant,
 missing a fresh command, holds the arm (fl_sim.plant_node). It takes the states newest-first (a
 history of one).
 
@@ -43,7 +44,7 @@ from fl_learning.robot_description import nominal_model
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
-from fl_learning.wire import ModelReading, Wire
+from fl_learning.wire import ModelReading, PlanReading, Wire
 
 
 class ControllerNode(Node):
@@ -60,8 +61,9 @@ class ControllerNode(Node):
                                     'for a planned acceleration or a model version',
                                     (0.01, 3600.0))
         self.max_plan_age_ns = round(1e9 * declare(
-            self, 'max_plan_age', 0.01, 'realtime: sim seconds an acceleration command is still '
-            'used after its period ended (none younger: no command, the plant holds)', (0.0, 1.0)))
+            self, 'max_plan_age', 0.025, 'realtime: sim seconds after its first period ended that '
+            'an acceleration command is still followed, through its following rows (none such: '
+            'no command, the plant holds)', (0.0, 1.0)))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'ControllerStatus period [sim s]',
                                                     (0.001, 10.0)))
@@ -74,8 +76,7 @@ class ControllerNode(Node):
 
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.fallbacks = RejectionCounter(self.get_logger().error)   # its own unsafe torques
-        self.plans: Dict[int, Tuple[int, int, np.ndarray]] = {}   # valid_from -> (valid_for,
-                                                                  # command stamp, q̈_d)
+        self.plans: Dict[int, PlanReading] = {}               # valid_from -> command
         self.versions: Dict[int, ModelReading] = {}          # valid_from -> model version
         self.states: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
         self.predict_times: List[float] = []
@@ -116,7 +117,7 @@ class ControllerNode(Node):
             plan = self.wire.read_plan(data)
         except InvalidInput as error:
             return self._reject(topics.ACCELERATION_COMMAND, error)
-        self.plans[plan.valid_from] = (plan.valid_for, plan.stamp, plan.qdd)
+        self.plans[plan.valid_from] = plan
         self._answer_ready()
 
     def _on_model(self, data: bytes) -> None:
@@ -196,27 +197,29 @@ class ControllerNode(Node):
     def _plan_at(self, stamp: int) -> Optional[Tuple[int, np.ndarray]]:
         """(command stamp, q̈_d) of the acceleration command valid at ``stamp``, if received."""
         for valid_from in sorted(self.plans, reverse=True):
-            valid_for, plan_stamp, qdd = self.plans[valid_from]
-            if valid_from <= stamp < valid_from + valid_for:
+            plan = self.plans[valid_from]
+            if valid_from <= stamp < valid_from + plan.valid_for:
                 self.plans = {v: p for v, p in self.plans.items() if v >= valid_from}
-                return plan_stamp, qdd
+                return plan.stamp, plan.qdd
         return None
 
     def _newest_plan(self, stamp: int) -> Optional[Tuple[int, np.ndarray]]:
-        """Realtime: (command stamp, q̈_d) of the newest acceleration command begun by ``stamp``
-        that ended at most ``max_plan_age`` before it (older ones are forgotten), if any."""
+        """Realtime: (command stamp, q̈_d at ``stamp``) of the newest acceleration command begun
+        by ``stamp`` (older ones are forgotten): its first row, else the following row of the
+        period ``stamp`` is in if that is at most ``max_plan_age`` after the first ended."""
         begun = [valid_from for valid_from in self.plans if valid_from <= stamp]
         if not begun:
             return None
         valid_from = max(begun)
         self.plans = {v: p for v, p in self.plans.items() if v >= valid_from}
-        valid_for, plan_stamp, qdd = self.plans[valid_from]
-        ended = valid_from + valid_for
-        if stamp - ended > self.max_plan_age_ns:
+        plan = self.plans[valid_from]
+        row = (stamp - valid_from) // plan.valid_for
+        if row == 0:
+            return plan.stamp, plan.qdd
+        if row > len(plan.following) or stamp - (valid_from + plan.valid_for) > self.max_plan_age_ns:
             return None
-        if stamp >= ended:
-            self.status.commands_on_ended_plan += 1
-        return plan_stamp, qdd
+        self.status.commands_on_ended_plan += 1
+        return plan.stamp, plan.following[row - 1]
 
     def _version_at(self, stamp: int) -> Optional[ModelReading]:
         """The model version valid at ``stamp``, if received (older ones are forgotten)."""

@@ -59,6 +59,8 @@ class ModelReading:
 
 #: Most kernel points a MismatchModel may hold over its terms (a bad one cannot exhaust memory).
 MAX_MODEL_POINTS = 100_000
+#: Most rows of an acceleration command read on the fast path (fl_mpc's horizon is at most 200).
+MAX_PLAN_ROWS = 1000
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,7 @@ class PlanReading:
     valid_from: int
     valid_for: int
     qdd: np.ndarray
+    following: np.ndarray   # (rows, n): the plan's rows after ``qdd``, one per period
 
 
 @dataclass(frozen=True)
@@ -94,12 +97,14 @@ class Wire:
     """Codecs of the graph's loop messages for a robot with joints ``names`` (module docstring).
 
     :param preview_points: points of a reference preview (its fixed length).
+    :param plan_rows: rows an acceleration command follows its first one with (the MPC's horizon
+        − 1; a reader adopts the count of the last command it read).
     :param bounds: the physical bounds every read field must be within
         (fl_learning.input_bounds); None: finite is enough.
     """
 
     def __init__(self, names: Sequence[str], preview_points: int = 1,
-                 bounds: Optional[InputBounds] = None) -> None:
+                 bounds: Optional[InputBounds] = None, plan_rows: int = 0) -> None:
         self.names = list(names)
         n = self.n = len(self.names)
         self.bounds = bounds
@@ -128,9 +133,7 @@ class Wire:
                         position=zeros, velocity=zeros, effort=zeros, friction_torque=zeros),
             ['header.stamp', 'qdd_mean', 'qdd_start', 'mismatch_torque', 'position', 'velocity',
              'effort', 'friction_torque', 'payload_attached'])
-        self.plan = FixedLayout(AccelerationCommand(name=self.names, qdd_desired=zeros),
-                                ['header.stamp', 'valid_from', 'valid_for', 'qdd_desired',
-                                 'solve_time_us', 'status', 'iterations'])
+        self.plan = self._plan_layout(plan_rows)
         self.preview_points = preview_points
         flat = [0.0] * (n * preview_points)
         self.preview = FixedLayout(ReferencePreview(name=self.names, positions=flat, velocities=flat),
@@ -323,17 +326,36 @@ class Wire:
                             valid_for, msg.samples_absorbed, model)
 
     def read_plan(self, data: bytes) -> PlanReading:
+        """An acceleration command followed by any number of rows (the fast path: as many as the
+        last one read had)."""
         values, msg = self.plan.read(data)
         if msg is not None:
             same_names('AccelerationCommand.name', msg.name, self.names)
             values = {'header.stamp': stamp_ns(msg.header.stamp),
                       'valid_from': stamp_ns(msg.valid_from), 'valid_for': stamp_ns(msg.valid_for),
-                      'qdd_desired': msg.qdd_desired}
+                      'qdd_desired': msg.qdd_desired, 'qdd_following': msg.qdd_following}
         if values['valid_for'] <= 0:
             raise InvalidInput('duration', f'valid_for must be > 0, got {values["valid_for"]} ns')
-        return PlanReading(values['header.stamp'], values['valid_from'], values['valid_for'],
+        following = values.get('qdd_following', ())
+        rows, extra = divmod(len(following), self.n)
+        if extra:
+            raise InvalidInput('length', f'AccelerationCommand.qdd_following has {len(following)} '
+                               f'values, not rows of {self.n} joints')
+        plan = PlanReading(values['header.stamp'], values['valid_from'], values['valid_for'],
                            self._vector('AccelerationCommand.qdd_desired', values['qdd_desired'],
-                                        'acceleration'))
+                                        'acceleration'),
+                           self._vector('AccelerationCommand.qdd_following', following,
+                                        'acceleration', rows).reshape(rows, self.n))
+        if msg is not None and rows <= MAX_PLAN_ROWS:   # the next one is read on the fast path
+            self.plan = self._plan_layout(rows)
+        return plan
+
+    def _plan_layout(self, rows: int) -> FixedLayout:
+        return FixedLayout(AccelerationCommand(name=self.names, qdd_desired=[0.0] * self.n,
+                                               qdd_following=[0.0] * (rows * self.n)),
+                           ['header.stamp', 'valid_from', 'valid_for', 'qdd_desired',
+                            'solve_time_us', 'status', 'iterations']
+                           + ['qdd_following'] * (rows > 0))   # an empty one is fixed
 
     def read_preview(self, data: bytes) -> PreviewReading:
         """A preview of any number of points (the fast path: ``preview_points``)."""
@@ -358,7 +380,7 @@ class Wire:
     def _vector(self, field: str, values, kind: str, points: int = 1) -> np.ndarray:
         """``values`` of ``points`` joint vectors, finite and within the ``kind`` bound."""
         bound = None if self.bounds is None else getattr(self.bounds, kind)
-        if bound is not None and points > 1:
+        if bound is not None and points != 1:
             bound = np.tile(bound, points)
         return finite_vector(field, values, points * self.n, bound)
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
-from fl_msgs.msg import MismatchModel
+from fl_msgs.msg import AccelerationCommand, MismatchModel
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -253,3 +253,32 @@ def test_absurd_torques_accelerations_samples_and_previews_are_out_of_bounds():
     far[1, 6] = 3.5
     with pytest.raises(InvalidInput, match=r'ReferencePreview.positions\[13\]'):
         wire.read_preview(wire.encode_preview(0, 5_000_000, far, np.zeros((2, 7))))
+
+
+def test_a_plan_carries_its_following_rows_and_a_reader_adopts_their_count():
+    """The MPC's wire sends horizon − 1 following rows on its fast path; the controller's wire
+    (no count given) reads the first such command through rclpy, then on its fast path."""
+    names = [f'j{i}' for i in range(7)]
+    rows = np.arange(3 * 7, dtype=float).reshape(3, 7)
+    data = Wire(names, plan_rows=3).encode_plan(header__stamp=5, valid_from=10, valid_for=5,
+                                                qdd_desired=np.ones(7), qdd_following=rows.ravel())
+    reader = Wire(names)
+    assert reader.plan.decode(data) is None
+    for _ in range(2):
+        plan = reader.read_plan(data)
+        np.testing.assert_array_equal(plan.following, rows)
+        np.testing.assert_array_equal(plan.qdd, np.ones(7))
+        assert (plan.stamp, plan.valid_from, plan.valid_for) == (5, 10, 5)
+    assert reader.plan.decode(data) is not None
+    odd = deserialize_message(data, AccelerationCommand)
+    odd.qdd_following = odd.qdd_following[:-1]
+    with pytest.raises(InvalidInput, match='not rows of 7 joints') as error:
+        reader.read_plan(serialize_message(odd))
+    assert error.value.kind == 'length'
+    bounded = bounded_wire()
+    absurd = Wire(JOINTS, plan_rows=2).encode_plan(
+        header__stamp=0, valid_from=0, valid_for=5, qdd_desired=np.zeros(7),
+        qdd_following=np.r_[np.zeros(7), np.full(7, 1e200)])
+    with pytest.raises(InvalidInput, match=r'AccelerationCommand.qdd_following\[7\]') as error:
+        bounded.read_plan(absurd)
+    assert error.value.kind == 'out_of_bounds'

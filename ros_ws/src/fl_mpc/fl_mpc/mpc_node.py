@@ -2,8 +2,10 @@
 
 At every state stamped on a multiple of the MPC period T, t_j, it plans from x_j and the reference
 preview stamped t_j and publishes ``/fl/acceleration_command`` valid over [t_j + T, t_j + 2T)
-(pipelined one period ahead, see fl_mpc.pipeline). The first tick also publishes the committed
-initial input for [t_j, t_j + T): zero acceleration, status INITIAL.
+(pipelined one period ahead, see fl_mpc.pipeline), followed by the plan's other rows, one per
+period after it (``qdd_following``: what a controller goes on with while a newer plan is late).
+The first tick also publishes the committed initial input for [t_j, t_j + T): zero acceleration,
+status INITIAL, followed by the first plan.
 
 It takes the plant's throttled states, ``/joint_states_throttle`` (sensor_msgs/JointState every
 MPC period): the node wakes at its own rate, not the plant's. Remapped to a 1 kHz
@@ -57,8 +59,8 @@ class MpcNode(Node):
                                     'for the preview of a tick', (0.01, 3600.0))
         model = nominal_model(self)
         self.names = list(model.joint_names)
-        self.wire = Wire(self.names, settings.preview_points,
-                         InputBounds.from_limits(model.limits))   # the fast path of its previews
+        self.wire = Wire(self.names, settings.preview_points, InputBounds.from_limits(model.limits),
+                         plan_rows=settings.horizon - 1)   # the fast path of its messages
         self.period_ns = settings.period_ns
         try:
             self.planner = build_planner(model.limits, settings)
@@ -142,15 +144,17 @@ class MpcNode(Node):
         command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup, deadline)
         if self.first_tick:
             self.first_tick = False
-            self._publish(stamp, stamp, np.zeros(len(self.names)), PlanStatus.INITIAL, 0.0, 0)
-        self._publish(stamp, stamp + self.period_ns, command.qdd, command.status,
+            self._publish(stamp, stamp, np.zeros(len(self.names)), command.plan[:-1],
+                          PlanStatus.INITIAL, 0.0, 0)
+        self._publish(stamp, stamp + self.period_ns, command.qdd, command.plan[1:], command.status,
                       command.solve_time_us, command.iterations)
 
-    def _publish(self, stamp: int, valid_from: int, qdd: np.ndarray, status: int,
-                 solve_time_us: float, iterations: int) -> None:
+    def _publish(self, stamp: int, valid_from: int, qdd: np.ndarray, following: np.ndarray,
+                 status: int, solve_time_us: float, iterations: int) -> None:
         self.command_pub.publish(self.wire.encode_plan(
             header__stamp=stamp, valid_from=valid_from, valid_for=self.period_ns, qdd_desired=qdd,
-            solve_time_us=solve_time_us, status=int(status), iterations=iterations))
+            qdd_following=following.ravel(), solve_time_us=solve_time_us, status=int(status),
+            iterations=iterations))
         if status in (PlanStatus.FALLBACK, PlanStatus.FAILED):
             self.rejections.reject('mpc', PlanStatus(status).name.lower(),
                                    f'plan for t = {valid_from * 1e-9:.3f} s: {PlanStatus(status).name}')

@@ -14,6 +14,11 @@ delay in reacting to a disturbance, which the forward prediction removes exactly
 holds (the perfectly linearised arm) and approximately otherwise. Before the first plan the
 committed input is zero.
 
+A plan is a function of time: row i holds over [t_j + (i+1)T, t_j + (i+2)T), and a controller
+without a newer plan (realtime: the MPC late) goes on with its next rows. A call m periods after
+the previous one (realtime: ticks skipped) therefore takes the previous plan's row m − 1 as the
+committed input (zero past its end), and falls back to that plan advanced m periods.
+
 The reference is sampled at the predicted steps t_j + T + iT, i = 1 … N.
 
 Failure handling, per joint (the joints' QPs are independent):
@@ -22,8 +27,8 @@ Failure handling, per joint (the joints' QPs are independent):
   status SOLVED;
 * not solved within the iteration budget or the time budget (realtime), or a numerical
   failure → the previous plan advanced
-  one period, padded with zero acceleration, status FALLBACK; consecutive fallbacks keep
-  advancing it, for as many periods as it has steps left;
+  to this call (one period), padded with zero acceleration, status FALLBACK; consecutive
+  fallbacks keep advancing it, for as many periods as it has steps left;
 * no previous plan left → zero acceleration, status FAILED.
 
 The command's status is the worst over the joints. Every command is finite and within the hard
@@ -83,23 +88,18 @@ class PipelinedPlanner:
     def reset(self) -> None:
         """Back to the initial state: no plan, zero committed input, cold MPC."""
         n = self.mpc.n_joints
-        self._committed = np.zeros(n)
-        self._plan = np.zeros((self.mpc.horizon, n))
+        self._plan = np.zeros((self.mpc.horizon, n))   # zero past each joint's valid rows
         self._plan_left = np.zeros(n, dtype=int)  # valid steps of _plan per joint
         self._last_time = None
         self.mpc.reset()
-
-    @property
-    def committed(self) -> np.ndarray:
-        """The input applied over [t_j, t_j + T) at the last call (zero before the first plan)."""
-        return self._committed.copy()
 
     def plan(self, t_j: float, q_j: np.ndarray, qd_j: np.ndarray,
              reference_preview: Optional[ReferencePreview] = None,
              deadline_ns: Optional[int] = None) -> PlanCommand:
         """The command for [t_j + T, t_j + 2T) from the state (q_j, q̇_j) measured at t_j [s].
 
-        Called once per period T (t_j increasing); the previous plan is taken to be one period old.
+        Called once per period T (t_j increasing) or, skipping ticks, m periods after the
+        previous call (t_j rounded to whole periods; see the module docstring).
 
         :param reference_preview: the reference for this call (e.g. the window a reference node
             sent for t_j); default the planner's own.
@@ -110,14 +110,18 @@ class PipelinedPlanner:
         """
         self._check_time(t_j)
         q_j, qd_j = self._state(q_j, qd_j)
-        q_next, qd_next = step(q_j, qd_j, self._committed, self.mpc.period)
+        elapsed = 1 if self._last_time is None else max(1, round((t_j - self._last_time)
+                                                                / self.mpc.period))
+        # The previous plan started `elapsed` periods ago: advance it as far, zero past its end.
+        horizon, n = self._plan.shape
+        shifted = np.vstack([self._plan[elapsed:], np.zeros((min(elapsed, horizon), n))])
+        left = np.maximum(self._plan_left - elapsed, 0)
+        committed = self._plan[elapsed - 1] if elapsed <= horizon else np.zeros(n)
+        q_next, qd_next = step(q_j, qd_j, committed, self.mpc.period)
         preview = self.reference_preview if reference_preview is None else reference_preview
         q_ref, qd_ref = self._reference(preview, t_j + self.mpc.period + self._steps)
-        solution = self.mpc.solve(q_next, qd_next, self._committed, q_ref, qd_ref, deadline_ns)
+        solution = self.mpc.solve(q_next, qd_next, committed, q_ref, qd_ref, deadline_ns)
 
-        # The previous plan started one period ago: advance it one step, zero at its end.
-        shifted = np.vstack([self._plan[1:], np.zeros((1, self.mpc.n_joints))])
-        left = np.maximum(self._plan_left - 1, 0)
         fallback = ~solution.solved & (left > 0)
         failed = ~solution.solved & (left == 0)
         plan = np.where(solution.solved, solution.qdd, np.where(fallback, shifted, 0.0))
@@ -129,7 +133,6 @@ class PipelinedPlanner:
         joint_status[fallback], joint_status[failed] = PlanStatus.FALLBACK, PlanStatus.FAILED
         self._plan = plan
         self._plan_left = np.where(solution.solved, self.mpc.horizon, np.where(fallback, left, 0))
-        self._committed = plan[0].copy()
         self._last_time = t_j
         return PlanCommand(t_j + self.mpc.period, plan[0].copy(), PlanStatus(joint_status.max()),
                            joint_status, int(solution.iterations.sum()), solution.solve_time_us,

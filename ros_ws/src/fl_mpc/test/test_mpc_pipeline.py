@@ -71,6 +71,37 @@ def test_first_command_is_planned_from_the_predicted_state(iiwa_limits):
     assert command.valid_from == PERIOD
 
 
+def test_a_call_after_skipped_ticks_starts_from_the_row_the_controller_applies(iiwa_limits):
+    """Realtime skips ticks: planned at t_0, next at t_0 + 3T. Over [3T, 4T) a controller without a
+    newer plan applies the first plan's row 2 (the plan is a function of time), so the new plan
+    starts from x_3 advanced under that row; a fallback advances the old plan three periods."""
+    reference = SinusoidalReference.paper_task()
+    planner = PipelinedPlanner(Mpc(iiwa_limits), reference.preview)
+    q0, qd0 = reference.initial, np.zeros(7)
+    first = planner.plan(0.0, q0, qd0)
+    q3, qd3 = q0 + 0.01, np.full(7, 0.2)
+    command = planner.plan(3 * PERIOD, q3, qd3)
+    row = first.plan[2]
+    direct = Mpc(iiwa_limits)
+    direct.solve(q0 + PERIOD * qd0, qd0, np.zeros(7),
+                 *reference.preview(PERIOD + PERIOD * np.arange(1, HORIZON + 1)))   # same warm start
+    expected = direct.solve(q3 + PERIOD * qd3 + 0.5 * PERIOD ** 2 * row, qd3 + PERIOD * row, row,
+                            *reference.preview(4 * PERIOD + PERIOD * np.arange(1, HORIZON + 1)))
+    solved = expected.solved
+    assert solved.sum() >= 3
+    np.testing.assert_allclose(command.plan[:, solved], expected.qdd[:, solved], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(command.plan[:-3, ~solved], first.plan[3:, ~solved])
+    assert command.valid_from == 4 * PERIOD
+
+    late = PipelinedPlanner(Mpc(iiwa_limits), reference.preview)
+    late.plan(0.0, q0, qd0)
+    fallback = late.plan(3 * PERIOD, q3, qd3, deadline_ns=0)
+    joints = fallback.joint_status == PlanStatus.FALLBACK
+    assert joints.any()
+    np.testing.assert_array_equal(fallback.plan[:-3, joints], first.plan[3:, joints])
+    np.testing.assert_array_equal(fallback.plan[-3:, joints], 0.0)
+
+
 def test_recovers_from_a_start_outside_the_state_bounds(iiwa_limits):
     """Positions beyond the upper bound and moving outwards, joints 1 and 3 faster than their
     velocity bound: a valid input every period, the state brought back inside the bounds and

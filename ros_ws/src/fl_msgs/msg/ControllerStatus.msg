@@ -4,10 +4,11 @@ std_msgs/Header header
 string mode                       # "lockstep" or "realtime"
 bool compensation_enabled         # f is added to the torque
 uint64 commands_published         # TorqueCommand messages sent
-uint64 commands_on_ended_plan     # realtime: of those, computed from an acceleration command
-                                  # whose period had ended (the MPC late, within max_plan_age)
+uint64 commands_on_ended_plan     # realtime: of those, computed from a following row of an
+                                  # acceleration command whose period had ended (the MPC late,
+                                  # within max_plan_age)
 uint64 states_without_plan        # realtime: states left unanswered, no acceleration command
-                                  # begun and ended at most max_plan_age before them
+                                  # begun with a row for them within max_plan_age
 uint64 model_version              # mismatch model version of the last command (0: none yet)
 uint64 model_versions_received    # MismatchModel messages accepted
 uint32 model_points               # kernel points of that version (its cost per command)
