@@ -17,7 +17,11 @@ Modes:
   controller that does not answer within ``command_timeout`` (wall seconds) stops the plant with
   an error naming the topic and its publishers (exit status 1).
 * ``realtime``: one step per wall period, the wall clock kept: a period that overran is made up
-  by the next steps starting at once (counted as deadline misses). The clock starts once the
+  by the next steps starting early, at most ``catch_up_speed`` times as fast as the clock (the
+  steps that start late are counted as deadline misses; fl_sim.wall_schedule). Making up at once
+  ran the loop faster than its planner (measured: plans 30 ms late in sim time after a 17 ms
+  start-up lag, the arm at its velocity limit within 0.1 s); at 1.1 a 20 ms lag is made up in
+  0.2 s. The clock starts once the
   command answering x_0 has arrived (within ``command_timeout``). At tick k the plant
   publishes x_k, waits until ``command_deadline`` into the period for the command answering
   it, and otherwise applies the newest one it has (counted as late); it takes its commands
@@ -53,6 +57,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from fl_learning import qos, topics
+from fl_learning.cdr import leading_stamp_ns
 from fl_learning.conversions import time_msg
 from fl_learning.event_loop import EventLoop
 from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
@@ -70,10 +75,15 @@ from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
 from fl_sim.safe_hold import hold_torque
 from fl_sim.safety_monitor import SafetyMonitor, SafetySettings
+from fl_sim.wall_schedule import WallSchedule
 from rclpy.node import Node
 
 
 HOLD_LOG_PERIOD = 1.0  # s (wall): the most often the realtime plant logs about the safe hold
+#: s: the longest the realtime loop's thread waits for the GIL behind another thread of its
+#: process that holds it (the bag writer's chunk closer; Python's default, 5 ms, is five periods:
+#: measured here as steps that woke up to 5 ms late).
+GIL_SWITCH_INTERVAL = 1e-4
 
 
 class PlantNode(Node):
@@ -93,6 +103,9 @@ class PlantNode(Node):
         self.command_deadline = declare(self, 'command_deadline', 0.5, 'realtime: fraction of the '
                                         'period to wait for the command answering the state',
                                         (0.0, 0.9))
+        self.catch_up_speed = declare(self, 'catch_up_speed', 1.1, 'realtime: how much faster '
+                                      'than the wall clock the steps run while making up an '
+                                      'overrun', (1.0, 1000.0))
         self.max_command_age_ns = round(1e9 * declare(
             self, 'max_command_age', 0.01, 'realtime: the oldest state a command may answer and '
             'still be applied [s]; older ones give the safe hold', (0.0, 3600.0)))
@@ -152,6 +165,7 @@ class PlantNode(Node):
         self.latest: Optional[tuple] = None   # realtime: (stamp, τ) of the newest valid command
         self.latest_wall = 0.0
         self.effort = np.zeros(self.nominal.n)   # applied over the step before the current one
+        self.state = b''   # the last /joint_states sent
         self.hold_logged = -HOLD_LOG_PERIOD   # wall time of the last hold warning
         self.hold_said = False                # the last hold/resume line said holding
         self.started = False      # ~/start called (or autostart condition met)
@@ -287,7 +301,11 @@ class PlantNode(Node):
 
     def _done(self) -> bool:
         """The last step is taken: t_k reached ``duration``."""
-        return self.duration > 0.0 and self.plant.k * self.period_ns >= round(self.duration * 1e9)
+        return self._last(self.plant.k * self.period_ns)
+
+    def _last(self, stamp: int) -> bool:
+        """The state at ``stamp`` [ns] is the run's last."""
+        return self.duration > 0.0 and stamp >= round(self.duration * 1e9)
 
     def _step_lockstep(self) -> None:
         """Step while the command answering the current state is there (usually once); the
@@ -328,16 +346,17 @@ class PlantNode(Node):
                 return 1
             return 0
         self.get_logger().info('stepping (realtime)')
-        self.wall_start = time.monotonic()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+        self.wall_start = started = time.monotonic()   # started: this step's start
         period = self.period_ns * 1e-9
-        tick = time.monotonic()
+        schedule = WallSchedule(started, period, self.catch_up_speed)
         published = True   # x_0
         while loop.ok() and not self._done():
             stamp = self.plant.k * self.period_ns
             if not published:
-                self._publish_state()
+                self._publish_state(beside=False)
             published = False
-            deadline = max(tick, time.monotonic()) + self.command_deadline * period
+            deadline = started + self.command_deadline * period
             loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
                             deadline - time.monotonic())
             why = None if self.plant.braked else self._hold_reason(stamp)   # braked: no torque
@@ -355,12 +374,14 @@ class PlantNode(Node):
             self._log_hold(why)
             self.status.holding = why is not None
             self._step(tau, command_stamp, fresh)
-            tick += period
-            self.status.deadline_misses += time.monotonic() > tick   # the next step starts late
+            self._publish_beside()   # of x_k, now that its step is applied
+            start = schedule.next_start(time.monotonic())
+            self.status.deadline_misses += schedule.late   # the next step starts late
             between()
             # until the next step: the work beside the control path and the other processes'
             # messages; after an overrun still one of each (fl_learning.event_loop)
-            loop.spin_until(lambda: time.monotonic() >= tick, tick - time.monotonic())
+            loop.spin_until(lambda: time.monotonic() >= start, start - time.monotonic())
+            started = time.monotonic()
         if loop.ok():
             self._publish_state()
             self._finish()
@@ -428,15 +449,23 @@ class PlantNode(Node):
 
     # -- output -----------------------------------------------------------------------------
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, beside: bool = True) -> None:
         """x_k on /joint_states (its effort: the torque applied over the step before, zero at
-        k = 0), and where due the throttled state, the batch of the steps before and /clock."""
-        stamp = self.plant.k * self.period_ns
-        q, qd = self.plant.measure()
-        state = self.wire.encode_state(stamp, q, qd, self.effort)
-        self.state_pub.publish(state)
-        if self.throttle_period_ns and (stamp % self.throttle_period_ns == 0 or self._done()):
-            self.throttle_pub.publish(state)   # and the last state: the reference's last demands
+        k = 0), and with ``beside`` what is due beside it (:meth:`_publish_beside`)."""
+        self.state = self.wire.encode_state(self.plant.k * self.period_ns, *self.plant.measure(),
+                                            self.effort)
+        self.state_pub.publish(self.state)
+        if beside:
+            self._publish_beside()
+
+    def _publish_beside(self) -> None:
+        """Where due after the last state: the throttled state, the batch of the steps before
+        and /clock; messages for other processes, which realtime sends once the step is applied
+        (each costs the loop a delivery by the middleware: measured, the steps that sent them
+        took 0.8 ms more)."""
+        stamp = leading_stamp_ns(self.state)
+        if self.throttle_period_ns and (stamp % self.throttle_period_ns == 0 or self._last(stamp)):
+            self.throttle_pub.publish(self.state)   # and the last one: the reference's last demands
         if stamp % self.batch_period_ns == 0:
             self._publish_batch(stamp - self.period_ns)
         if stamp % self.clock_period_ns == 0:
