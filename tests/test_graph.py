@@ -19,6 +19,7 @@ import pytest
 
 from fl_learning.settings import LearningSettings
 from fl_msgs.msg import AccelerationCommand
+from fl_mpc.settings import PlannerSettings
 from fl_sim.bag import read_info, read_topics
 from fl_sim.composition import Composition, run_in_process
 from fl_sim.graph import DEFAULT_LAYOUT, GraphOptions, run_graph
@@ -81,6 +82,11 @@ def test_every_state_is_answered_and_every_step_recorded(runs, layout):
     assert [p.valid_from.nanosec + p.valid_from.sec * 10**9 for p in plans[1:]] == \
         [(i + 1) * 5 * PERIOD_NS for i in range(STEPS // 5 + 1)]
     assert all(p.status == AccelerationCommand.STATUS_SOLVED for p in plans[1:])
+    # a plan carries its whole horizon; the preview of a tick goes out one tick ahead
+    horizon = PlannerSettings().horizon
+    assert all(len(p.qdd_following) == 7 * (horizon - 1) for p in plans)
+    previews = messages(bag, '/fl/reference_preview')['/fl/reference_preview']
+    assert [stamp(p) for p in previews] == [i * 5 * PERIOD_NS for i in range(STEPS // 5 + 2)]
     assert info.message_counts['/clock'] == STEPS // 10 + 1
     # the derived streams travel in batches of 10 steps (the samples in those their inputs
     # complete: split where the inputs come from several processes), the throttled state every 5 ms

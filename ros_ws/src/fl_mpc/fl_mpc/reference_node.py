@@ -10,8 +10,12 @@ stamps only, the states are not used): at each, t_j, it publishes ``/fl/referenc
 (sensor_msgs/JointState: desired position and velocity) for every plant step since the state
 before, up to t_j, so that a bag holds what was demanded at every step while the node wakes at
 the MPC's rate; at every multiple of ``preview_period`` it publishes ``/fl/reference_preview``
-(fl_msgs/ReferencePreview: the reference at t_j + i T_p, i = 0 … preview_points − 1) for the
-MPC. Remapped to ``/joint_states`` it does the same one step at a time.
+(fl_msgs/ReferencePreview: the reference at t + i T_p, i = 0 … preview_points − 1) for the
+MPC's next tick t = t_j + T_p, one period ahead (and at the first state, for t_j too): the MPC
+then has the preview of a tick when its state comes. Published on the state instead, in realtime
+it came behind the work the state starts beside the loop (1.9 / 7.4 / 26 ms p50 / p90 / p99 after
+the state), and so did the plan. A trajectory received applies from the preview after the next.
+Remapped to ``/joint_states`` it does the same one step at a time.
 """
 
 import sys
@@ -71,6 +75,7 @@ class ReferenceNode(Node):
             raise ConfigurationError(f'reference task {task!r}: {error}') from error
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.last_stamp = -1
+        self.last_preview = -1   # the tick of the newest preview sent
         self.reference_pub = create_publisher(self, JointState, topics.REFERENCE, qos.LOOP)
         self.preview_pub = create_publisher(self, ReferencePreview, topics.REFERENCE_PREVIEW, qos.LOOP)
         self.create_subscription(JointTrajectory, topics.REFERENCE_TRAJECTORY, self._on_trajectory,
@@ -93,10 +98,14 @@ class ReferenceNode(Node):
         for step, q_step, qd_step in zip(steps, q, qd):
             self.reference_pub.publish(self.wire.encode_reference(step, q_step, qd_step))
         if stamp % self.preview_period_ns == 0:
-            window = PreviewWindow.sample(self.reference, stamp, self.preview_period_ns,
-                                          self.preview_points)
-            self.preview_pub.publish(self.wire.encode_preview(stamp, self.preview_period_ns,
-                                                              window.q, window.qd))
+            first = (stamp if self.last_preview < 0
+                     else max(stamp, self.last_preview + self.preview_period_ns))
+            for tick in range(first, stamp + 2 * self.preview_period_ns, self.preview_period_ns):
+                window = PreviewWindow.sample(self.reference, tick, self.preview_period_ns,
+                                              self.preview_points)
+                self.preview_pub.publish(self.wire.encode_preview(tick, self.preview_period_ns,
+                                                                  window.q, window.qd))
+                self.last_preview = tick
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
