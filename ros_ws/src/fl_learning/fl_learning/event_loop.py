@@ -13,8 +13,9 @@ message. Services, parameters and the ``/clock`` time source run in the same thr
 subscriptions, between two messages. Messages the process's own nodes publish to each other
 without the middleware (fl_learning.intra_process) are delivered first, one per call, in the
 order they were published, with one exception: after a control-path message (realtime: the
-state a controller answers, the command a plant applies) the middleware has a turn, one ready
-event if there is one, before the rest of the process's own traffic. Otherwise what arrives from
+state a controller answers, the command a plant applies) the middleware has a turn, its ready
+events while they are the nodes' messages (up to ``MIDDLEWARE_TURN``), before the rest of the
+process's own traffic. Otherwise what arrives from
 other processes for the loop (the MPC's acceleration commands, the learner's model versions)
 waits until that traffic is served, which in a busy 1 kHz loop is steps later (measured: half the
 realtime commands computed from an ended plan, the arm unstable).
@@ -34,6 +35,10 @@ from fl_learning import intra_process, stop_request
 
 SLICE = 0.1  # s: the longest the loop blocks before checking for shutdown
 QUIET = 0.1  # s: draining ends once nothing arrived for this long
+#: Most middleware events served in a turn: in a slow realtime run one a step was too few (the
+#: recorder's copies of the same messages come too), plans waited behind model versions for
+#: 3 ms and more. An empty look costs ~25 µs.
+MIDDLEWARE_TURN = 4
 
 
 class EventLoop:
@@ -57,14 +62,19 @@ class EventLoop:
             self._serve_one(timeout)
 
     def _serve_one(self, timeout: float) -> None:
-        """A control-path message of the process's own nodes; else, once after those, a ready
-        event of the middleware; else another message of the process's nodes; else one of the
+        """A control-path message of the process's own nodes; else, once after those, the ready
+        events of the middleware (up to ``MIDDLEWARE_TURN``, as long as each delivers a message
+        to one of the nodes); else another message of the process's nodes; else one of the
         middleware's events, waited for up to ``timeout``."""
         if intra_process.deliver_control_path():
             self._middleware_turn = True
         elif self._middleware_turn:
             self._middleware_turn = False
-            self._executor.spin_once(timeout_sec=0.0)
+            for _ in range(MIDDLEWARE_TURN):   # while they are the nodes' messages
+                delivered = intra_process.from_middleware()
+                self._executor.spin_once(timeout_sec=0.0)
+                if intra_process.from_middleware() == delivered:
+                    break
         elif not intra_process.deliver():
             self._executor.spin_once(timeout_sec=max(0.0, min(timeout, SLICE)))
 

@@ -54,6 +54,7 @@ _SUBSCRIPTIONS: 'weakref.WeakKeyDictionary[Node, List[LocalSubscription]]' = \
     weakref.WeakKeyDictionary()   # alive while their node is
 _READY: Deque['LocalSubscription'] = collections.deque()   # one entry per message queued
 _CONTROL_PATH_READY: Deque['LocalSubscription'] = collections.deque()   # of these, served first
+_FROM_MIDDLEWARE = 0   # messages the middleware delivered to the subscriptions made here
 
 
 class LocalPublisher:
@@ -115,7 +116,8 @@ class LocalSubscription:
         callback = contained(node, node.resolve_topic_name(topic), callback)
         self.node, self.message_type, self.callback, self.qos = node, message_type, callback, qos
         self.ready = _CONTROL_PATH_READY if control_path else _READY
-        self.subscription = node.create_subscription(message_type, topic, callback, qos, raw=True)
+        self.subscription = node.create_subscription(message_type, topic, self._from_middleware,
+                                                     qos, raw=True)
         self.topic = self.subscription.topic_name
         self.pending: Deque[Any] = collections.deque(maxlen=qos.depth)
         self.bound: List[Tuple[LocalPublisher, Tap]] = []
@@ -139,11 +141,16 @@ class LocalSubscription:
     def unbind(self) -> None:
         """Back to the middleware (a publisher in another process appeared)."""
         self.subscription = self.node.create_subscription(self.message_type, self.topic,
-                                                          self.callback, self.qos, raw=True)
+                                                          self._from_middleware, self.qos, raw=True)
         for publisher, tap in self.bound:
             publisher.remove_tap(tap)
             publisher.local_readers -= 1
         self.bound = []
+
+    def _from_middleware(self, message: Any) -> None:
+        global _FROM_MIDDLEWARE
+        _FROM_MIDDLEWARE += 1
+        self.callback(message)
 
     def _queue(self, message: Any) -> None:
         self.pending.append(message)
@@ -221,6 +228,11 @@ def _deliver_from(ready: Deque['LocalSubscription']) -> bool:
             subscription.callback(subscription.pending.popleft())
             return True
     return False
+
+
+def from_middleware() -> int:
+    """How many messages the middleware has delivered to the subscriptions made here."""
+    return _FROM_MIDDLEWARE
 
 
 def queued() -> bool:
