@@ -13,7 +13,8 @@ MPC period): the node wakes at its own rate, not the plant's. Remapped to a 1 kH
 message's stamp from its CDR bytes and decodes (and validates) only the states it plans from. In lockstep it waits for the preview of its tick
 (``peer_timeout``, then an error naming the reference topic); in realtime it takes its inputs
 newest-first (a history of one: a planner that fell behind skips to the present instead of
-working through a backlog), plans from the newest tick it has the preview of within
+working through a backlog; the previews, which come a tick ahead, all), plans from the newest
+tick it has the preview of within
 ``solve_budget`` of wall time (a plan that would come too late to be used is worth less than
 the previous plan advanced, fl_mpc.pipeline) and counts the ticks it skipped.
 """
@@ -74,10 +75,11 @@ class MpcNode(Node):
         self.skipped = 0
         self.command_pub = create_publisher(self, AccelerationCommand, topics.ACCELERATION_COMMAND,
                                                  qos.LOOP)
-        inputs = qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP
-        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state, inputs)
+        states = qos.newest_only(qos.LOOP) if self.mode == 'realtime' else qos.LOOP
+        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state, states)
+        # all previews: the one of the next tick comes a tick ahead, with the current one's
         create_subscription(self, ReferencePreview, topics.REFERENCE_PREVIEW, self._on_preview,
-                            inputs)
+                            qos.LOOP)
         self.watchdog = Watchdog(self.peer_timeout)
         self.get_logger().info(f'mpc ready: {settings.rate:g} Hz, horizon {settings.horizon}, '
                                f'|q̈_d| ≤ {settings.acceleration_limit:g} rad/s², {self.mode}')

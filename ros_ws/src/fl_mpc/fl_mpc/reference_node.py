@@ -80,7 +80,10 @@ class ReferenceNode(Node):
         self.preview_pub = create_publisher(self, ReferencePreview, topics.REFERENCE_PREVIEW, qos.LOOP)
         self.create_subscription(JointTrajectory, topics.REFERENCE_TRAJECTORY, self._on_trajectory,
                                  qos.COMMAND_INPUT)
-        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state, qos.LOOP)
+        # control path: the MPC plans from its previews (in a busy realtime loop, behind the
+        # dataset's work the reference ran up to 16 ms late, a tick's preview after its state)
+        create_subscription(self, JointState, topics.JOINT_STATES_THROTTLE, self._on_state,
+                            qos.LOOP, control_path=True)
         self.get_logger().info(f'reference ready: {task} task, preview {self.preview_points} '
                                f'points every {self.preview_period_ns * 1e-6:g} ms')
 
