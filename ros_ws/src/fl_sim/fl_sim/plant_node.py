@@ -45,6 +45,7 @@ once; ``fl_graph`` ends the run on it, non-zero. Time goes on meanwhile (lockste
 answered state, as before).
 """
 
+import gc
 import sys
 import time
 from typing import Callable, Optional
@@ -347,6 +348,7 @@ class PlantNode(Node):
             return 0
         self.get_logger().info('stepping (realtime)')
         sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+        gc.disable()   # while stepping: one collection stopped the loop for 9.6 ms here
         self.wall_start = started = time.monotonic()   # started: this step's start
         period = self.period_ns * 1e-9
         schedule = WallSchedule(started, period, self.catch_up_speed)
@@ -382,6 +384,9 @@ class PlantNode(Node):
             # messages; after an overrun still one of each (fl_learning.event_loop)
             loop.spin_until(lambda: time.monotonic() >= start, start - time.monotonic())
             started = time.monotonic()
+        gc.enable()
+        self.get_logger().info(f'garbage collector back on: {gc.collect()} unreachable objects '
+                               'made while stepping collected')
         if loop.ok():
             self._publish_state()
             self._finish()
