@@ -1,11 +1,12 @@
 """mpc: 200 Hz (sim time) linear MPC on the feedback-linearized arm (fl_mpc.mpc, fl_mpc.pipeline).
 
 At every state stamped on a multiple of the MPC period T, t_j, it plans from x_j and the reference
-preview stamped t_j and publishes ``/fl/acceleration_command`` valid over [t_j + T, t_j + 2T)
-(pipelined one period ahead, see fl_mpc.pipeline), followed by the plan's other rows, one per
-period after it (``qdd_following``: what a controller goes on with while a newer plan is late).
-The first tick also publishes the committed initial input for [t_j, t_j + T): zero acceleration,
-status INITIAL, followed by the first plan.
+preview stamped t_j and publishes ``/fl/acceleration_command`` valid over [t_j + L T,
+t_j + (L+1) T) (pipelined ``lead`` L periods ahead: 1 in lockstep, 2 in realtime, where the plan
+must also reach the controller in time; fl_mpc.pipeline), followed by the plan's other rows, one
+per period after it (``qdd_following``: what a controller goes on with while a newer plan is
+late). The first tick also publishes the committed initial input from t_j: zero acceleration
+over the lead, status INITIAL, followed by the first plan.
 
 It takes the plant's throttled states, ``/joint_states_throttle`` (sensor_msgs/JointState every
 MPC period): the node wakes at its own rate, not the plant's. Remapped to a 1 kHz
@@ -51,7 +52,7 @@ class MpcNode(Node):
         super().__init__('mpc')
         self.mode = declare(self, 'mode', 'lockstep', 'lockstep: wait for the preview of every '
                             'tick; realtime: plan from the newest tick', choices=('lockstep', 'realtime'))
-        settings = planner_settings(self)
+        settings = planner_settings(self, realtime=self.mode == 'realtime')
         self.solve_budget_ns = round(1e9 * declare(
             self, 'solve_budget', 0.5 / settings.rate, 'realtime: wall seconds a plan may take; '
             'the joints not solved by then fall back (the previous plan advanced) and go on '
@@ -62,7 +63,7 @@ class MpcNode(Node):
         self.names = list(model.joint_names)
         self.wire = Wire(self.names, settings.preview_points, InputBounds.from_limits(model.limits),
                          plan_rows=settings.horizon - 1)   # the fast path of its messages
-        self.period_ns = settings.period_ns
+        self.period_ns, self.lead = settings.period_ns, settings.lead
         try:
             self.planner = build_planner(model.limits, settings)
         except ValueError as error:
@@ -144,12 +145,13 @@ class MpcNode(Node):
         deadline = (time.perf_counter_ns() + self.solve_budget_ns
                     if self.mode == 'realtime' and not self.first_tick else None)
         command = self.planner.plan(stamp * 1e-9, state.q, state.qd, window.lookup, deadline)
-        if self.first_tick:
+        if self.first_tick:   # the committed initial input over the lead, then the first plan
             self.first_tick = False
-            self._publish(stamp, stamp, np.zeros(len(self.names)), command.plan[:-1],
-                          PlanStatus.INITIAL, 0.0, 0)
-        self._publish(stamp, stamp + self.period_ns, command.qdd, command.plan[1:], command.status,
-                      command.solve_time_us, command.iterations)
+            rows = np.vstack([self.planner.committed, command.plan])
+            self._publish(stamp, stamp, rows[0], rows[1:len(command.plan)], PlanStatus.INITIAL,
+                          0.0, 0)
+        self._publish(stamp, stamp + self.lead * self.period_ns, command.qdd, command.plan[1:],
+                      command.status, command.solve_time_us, command.iterations)
 
     def _publish(self, stamp: int, valid_from: int, qdd: np.ndarray, following: np.ndarray,
                  status: int, solve_time_us: float, iterations: int) -> None:
@@ -165,8 +167,9 @@ class MpcNode(Node):
         return [i.node_name for i in self.get_publishers_info_by_topic(topic)] or ['none']
 
 
-def planner_settings(node: Node) -> PlannerSettings:
-    """The planner settings from the node's parameters (defaults: PlannerSettings)."""
+def planner_settings(node: Node, realtime: bool = False) -> PlannerSettings:
+    """The planner settings from the node's parameters (defaults: PlannerSettings; in realtime
+    a lead of 2 periods)."""
     d = PlannerSettings()
     weights = MpcWeights(**{
         name: declare(node, f'weights.{name}', float(getattr(d.weights, name)),
@@ -175,6 +178,9 @@ def planner_settings(node: Node) -> PlannerSettings:
     return PlannerSettings(
         rate=declare(node, 'rate', d.rate, 'planning rate [Hz of sim time]', (1.0, 1000.0)),
         horizon=declare(node, 'horizon', d.horizon, 'prediction horizon N [steps]', (1, 200)),
+        lead=declare(node, 'lead', 2 if realtime else d.lead, 'periods from the state a plan is '
+                     'computed from to its first period (fl_mpc.pipeline; realtime default 2: the '
+                     'plan has a period more to reach the controller)', (1, 10)),
         weights=weights,
         acceleration_limit=declare(node, 'acceleration_limit', d.acceleration_limit, 'hard bound '
                                    '|q̈_d| [rad/s²], eq. 28; large enough to counter the '

@@ -28,7 +28,8 @@ class PlannerSettings:
     weights: MpcWeights = field(default_factory=MpcWeights)
     acceleration_limit: float = 100.0    # hard |q̈_d| bound [rad/s²], eq. (28)
     limit_margin: float = 0.05           # fraction of the URDF ranges kept free (soft bounds)
-    preview_points: int = 25             # reference points per preview (≥ horizon + 2)
+    preview_points: int = 25             # reference points per preview (≥ horizon + lead + 1)
+    lead: int = 1                        # periods from a plan's state to its first period
 
     @property
     def period_ns(self) -> int:
@@ -47,12 +48,12 @@ def build_planner(limits: JointLimits, settings: PlannerSettings) -> PipelinedPl
 
     :raises ValueError: on inconsistent limits or settings.
     """
-    if settings.preview_points < settings.horizon + 2:
+    if settings.preview_points < settings.horizon + settings.lead + 1:
         raise ValueError(f'preview_points ({settings.preview_points}) must cover the horizon plus '
-                         f'the pipeline: at least {settings.horizon + 2}')
+                         f'the pipeline: at least {settings.horizon + settings.lead + 1}')
     config = MpcConfig(period=settings.period_ns * 1e-9, horizon=settings.horizon,
                        weights=settings.weights)
-    return PipelinedPlanner(Mpc(mpc_limits(limits, settings), config))
+    return PipelinedPlanner(Mpc(mpc_limits(limits, settings), config), lead=settings.lead)
 
 
 class PlannedAccelerations:
@@ -76,10 +77,11 @@ class PlannedAccelerations:
     def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         stamp, period = k * self.plant_period_ns, self.settings.period_ns
         if stamp % period == 0:
-            if not self._valid:
-                self._valid[stamp] = np.zeros(q.shape)
+            if not self._valid:   # the committed initial input, over the lead
+                self._valid.update((stamp + i * period, np.zeros(q.shape))
+                                   for i in range(self.settings.lead))
             window = PreviewWindow.sample(self.reference, stamp, period, self.settings.preview_points)
             command = self.planner.plan(stamp * 1e-9, q, qd, window.lookup)
             self.commands.append(command)
-            self._valid[stamp + period] = command.qdd
+            self._valid[stamp + self.settings.lead * period] = command.qdd
         return self._valid[stamp - stamp % period]

@@ -102,6 +102,37 @@ def test_a_call_after_skipped_ticks_starts_from_the_row_the_controller_applies(i
     np.testing.assert_array_equal(fallback.plan[-3:, joints], 0.0)
 
 
+def test_a_lead_of_two_periods_plans_from_the_state_advanced_under_both_committed_rows(
+        iiwa_limits):
+    """lead 2 (realtime): the plan made at t_j starts at t_j + 2T, from x_j advanced under the
+    rows committed for [t_j, t_j + 2T): zeros at first, then the previous lead's second row and
+    the previous plan's first."""
+    reference = SinusoidalReference.paper_task()
+    planner = PipelinedPlanner(Mpc(iiwa_limits), reference.preview, lead=2)
+    direct = Mpc(iiwa_limits)
+    q0, qd0 = reference.initial, np.full(7, 0.05)
+    first = planner.plan(0.0, q0, qd0)
+    assert first.valid_from == pytest.approx(2 * PERIOD)
+    q, qd = q0 + 2 * PERIOD * qd0, qd0
+    expected = direct.solve(q, qd, np.zeros(7),
+                            *reference.preview(2 * PERIOD + PERIOD * np.arange(1, HORIZON + 1)))
+    np.testing.assert_allclose(first.plan, expected.qdd, rtol=0, atol=1e-9)   # round-off of x̂
+    np.testing.assert_array_equal(planner.committed, np.zeros((2, 7)))
+
+    q1, qd1 = q0 + PERIOD * qd0, qd0
+    second = planner.plan(PERIOD, q1, qd1)
+    row = first.plan[0]
+    q, qd = q1 + PERIOD * qd1, qd1   # [T, 2T): the first call's zero
+    q, qd = q + PERIOD * qd + 0.5 * PERIOD ** 2 * row, qd + PERIOD * row   # [2T, 3T)
+    expected = direct.solve(q, qd, row,
+                            *reference.preview(3 * PERIOD + PERIOD * np.arange(1, HORIZON + 1)))
+    solved = expected.solved
+    np.testing.assert_allclose(second.plan[:, solved], expected.qdd[:, solved], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(planner.committed, np.vstack([np.zeros(7), row]))
+    with pytest.raises(ValueError, match='lead'):
+        PipelinedPlanner(Mpc(iiwa_limits), reference.preview, lead=0)
+
+
 def test_recovers_from_a_start_outside_the_state_bounds(iiwa_limits):
     """Positions beyond the upper bound and moving outwards, joints 1 and 3 faster than their
     velocity bound: a valid input every period, the state brought back inside the bounds and
