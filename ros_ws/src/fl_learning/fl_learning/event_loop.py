@@ -37,8 +37,10 @@ SLICE = 0.1  # s: the longest the loop blocks before checking for shutdown
 QUIET = 0.1  # s: draining ends once nothing arrived for this long
 #: Most middleware events served in a turn: in a slow realtime run one a step was too few (the
 #: recorder's copies of the same messages come too), plans waited behind model versions for
-#: 3 ms and more. An empty look costs ~25 µs.
-MIDDLEWARE_TURN = 4
+#: 3 ms and more, and after the whole machine stalled for 40 ms the backlog kept the controller on
+#: an old plan for 40 ms more. An empty look costs ~25 µs.
+MIDDLEWARE_TURN = 16
+MIDDLEWARE_TURN_TIME = 3e-4   # s: the longest a turn goes on (the next step must not wait)
 
 
 class EventLoop:
@@ -63,17 +65,18 @@ class EventLoop:
 
     def _serve_one(self, timeout: float) -> None:
         """A control-path message of the process's own nodes; else, once after those, the ready
-        events of the middleware (up to ``MIDDLEWARE_TURN``, as long as each delivers a message
-        to one of the nodes); else another message of the process's nodes; else one of the
-        middleware's events, waited for up to ``timeout``."""
+        events of the middleware (up to ``MIDDLEWARE_TURN`` or ``MIDDLEWARE_TURN_TIME``, as long
+        as each delivers a message); else another message of the process's nodes; else one of
+        the middleware's events, waited for up to ``timeout``."""
         if intra_process.deliver_control_path():
             self._middleware_turn = True
         elif self._middleware_turn:
             self._middleware_turn = False
+            ends = time.monotonic() + MIDDLEWARE_TURN_TIME
             for _ in range(MIDDLEWARE_TURN):   # while they are the nodes' messages
                 delivered = intra_process.from_middleware()
                 self._executor.spin_once(timeout_sec=0.0)
-                if intra_process.from_middleware() == delivered:
+                if intra_process.from_middleware() == delivered or time.monotonic() > ends:
                     break
         elif not intra_process.deliver():
             self._executor.spin_once(timeout_sec=max(0.0, min(timeout, SLICE)))

@@ -54,7 +54,7 @@ _SUBSCRIPTIONS: 'weakref.WeakKeyDictionary[Node, List[LocalSubscription]]' = \
     weakref.WeakKeyDictionary()   # alive while their node is
 _READY: Deque['LocalSubscription'] = collections.deque()   # one entry per message queued
 _CONTROL_PATH_READY: Deque['LocalSubscription'] = collections.deque()   # of these, served first
-_FROM_MIDDLEWARE = 0   # messages the middleware delivered to the subscriptions made here
+_FROM_MIDDLEWARE = 0   # messages the middleware delivered (from_middleware)
 
 
 class LocalPublisher:
@@ -148,8 +148,7 @@ class LocalSubscription:
         self.bound = []
 
     def _from_middleware(self, message: Any) -> None:
-        global _FROM_MIDDLEWARE
-        _FROM_MIDDLEWARE += 1
+        count_from_middleware()
         self.callback(message)
 
     def _queue(self, message: Any) -> None:
@@ -231,8 +230,16 @@ def _deliver_from(ready: Deque['LocalSubscription']) -> bool:
 
 
 def from_middleware() -> int:
-    """How many messages the middleware has delivered to the subscriptions made here."""
+    """How many messages the middleware has delivered to the process's subscriptions (those made
+    here, and those whose callbacks call :func:`count_from_middleware`)."""
     return _FROM_MIDDLEWARE
+
+
+def count_from_middleware() -> None:
+    """Count a message the middleware delivered to a subscription made elsewhere (a recorder's),
+    so that the event loop's turns for the middleware see it (fl_learning.event_loop)."""
+    global _FROM_MIDDLEWARE
+    _FROM_MIDDLEWARE += 1
 
 
 def queued() -> bool:

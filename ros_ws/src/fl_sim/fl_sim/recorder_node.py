@@ -322,11 +322,12 @@ class RecorderNode(Node):
         recorded.stats.message_lost += event.total_count_change
 
     def _message_callback(self, recorded: _Recorded) -> Callable:
-        write = self.bag.write
+        write, count_from_middleware = self.bag.write, intra_process.count_from_middleware
         stats = recorded.stats
         channel_id = recorded.channel_id
 
         def on_message(data, info=None) -> None:
+            count_from_middleware()
             if info is None:  # rclpy 7.1's EventsExecutor passes (message, info) as one tuple
                 data, info = data
             sequence = info['publication_sequence_number']
