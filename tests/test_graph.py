@@ -159,6 +159,31 @@ def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, t
     np.testing.assert_allclose(tau, expected.tau, rtol=0, atol=1e-12)
 
 
+def test_a_racing_publisher_of_torque_commands_is_ignored_and_reported(runs, tmp_path):
+    """Default layout: the plant has claimed /fl/torque_command from the controller in its process;
+    another process answering every state first with zero torques changes nothing, and the log
+    names it."""
+    racer = subprocess.Popen(python_script('race_commands.py'), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.STDOUT)
+    try:
+        time.sleep(2.0)
+        result = run_graph(lockstep(tmp_path, 'raced', DEFAULT_LAYOUT, seconds=1.0))
+    finally:
+        racer.send_signal(signal.SIGINT)
+        try:
+            racer.wait(10)
+        except subprocess.TimeoutExpired:
+            racer.kill()
+            raise
+    assert result.exit_code == 0, result.message
+    got = messages(result.bag, '/joint_states')['/joint_states']
+    clean = messages(runs[DEFAULT_LAYOUT].bag, '/joint_states')['/joint_states']
+    assert len(got) == 1001
+    assert [m.position.tolist() for m in got] == [m.position.tolist() for m in clean[:1001]]
+    log = next(path for label, path in result.logs.items() if 'plant' in label.split('+'))
+    assert 'racing_controller in another process ignored' in log.read_text()
+
+
 def valid_state(msg) -> bool:
     return (tuple(msg.name) == JOINTS and len(msg.position) == len(JOINTS)
             and all(math.isfinite(v) and abs(v) < 1e100 for v in (*msg.position, *msg.velocity)))

@@ -10,8 +10,9 @@ import math
 from typing import Dict, List, Tuple
 
 from builtin_interfaces.msg import Duration, Time
-from fl_msgs.msg import (AccelerationCommand, KernelExpansion, LearningSample, LearningSampleBatch,
-                         MismatchModel, ReferencePreview, TorqueCommand)
+from fl_msgs.msg import (AccelerationCommand, AppliedCommand, AppliedCommandBatch, KernelExpansion,
+                         LearningSample, LearningSampleBatch, MismatchModel, ReferencePreview,
+                         TorqueCommand)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -58,7 +59,15 @@ def torque_command(kind: str) -> TorqueCommand:
 def acceleration_command(kind: str) -> AccelerationCommand:
     return AccelerationCommand(header=_header(), valid_from=STAMP,
                                valid_for=Duration(nanosec=5_000_000), name=_names(kind),
-                               qdd_desired=_values(kind))
+                               qdd_desired=_values(kind),
+                               qdd_following=_values(kind, 2 * len(JOINTS)))
+
+
+def applied_commands(kind: str) -> AppliedCommandBatch:
+    """A step that applied a command answering a state 1000 s later. An applied command has
+    stamps and flags only: every kind is its absurd one."""
+    step = AppliedCommand(header=_header(), command_stamp=Time(sec=STAMP.sec + 1000), fresh=True)
+    return AppliedCommandBatch(header=_header(), steps=[step])
 
 
 def learning_samples(kind: str) -> LearningSampleBatch:
@@ -100,6 +109,7 @@ MALFORMED: Dict[str, Tuple[type, object, Tuple[str, ...]]] = {
     '/joint_states': (JointState, joint_state, ('controller', 'dataset')),
     '/joint_states_throttle': (JointState, joint_state, ('mpc', 'reference')),
     '/fl/torque_command': (TorqueCommand, torque_command, ('plant', 'dataset')),
+    '/fl_sim/applied_command': (AppliedCommandBatch, applied_commands, ('dataset',)),
     '/fl/acceleration_command': (AccelerationCommand, acceleration_command, ('controller',)),
     '/fl/samples': (LearningSampleBatch, learning_samples, ('learner',)),
     '/fl/mismatch_model': (MismatchModel, mismatch_model, ('controller',)),

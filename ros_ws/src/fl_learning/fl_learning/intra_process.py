@@ -14,8 +14,8 @@ Here the graph's nodes create their publishers and subscriptions through this mo
   recorder in the process writes through a tap (rosbag2 records high-rate topics inside their
   publishers' process).
 * :func:`create_subscription` makes an rclpy subscription too, so a node works anywhere. When
-  the process's nodes are all made, :func:`bind` looks at each: if every publisher of its topic
-  is in this process, the subscription is replaced by taps on those publishers (after what a
+  the process's nodes are all made, :func:`bind` looks at each: if its topic has publishers in
+  this process, the subscription is replaced by taps on those publishers (after what a
   transient-local one kept) that queue each message for it (at most its QoS depth: a newest-only
   subscription keeps one), and the process's event loop (fl_learning.event_loop) delivers the
   queue in publication order between the middleware's events, the messages of subscriptions made
@@ -24,10 +24,14 @@ Here the graph's nodes create their publishers and subscriptions through this mo
   batch of samples), which then runs in the time the loop has left before its next step. (In
   lockstep that order would hold the samples back until the loop waits for the model version
   they make, and the learner beside the loop with them.) A node never runs inside another's
-  publish, so a loop of nodes (state → command → state) cannot recurse. Should a publisher in
-  another process appear on such a topic (:func:`check`, between callbacks), the subscription
-  goes back to the middleware (a few messages around the switch may then arrive twice; the nodes
-  take a message of a stamp once).
+  publish, so a loop of nodes (state → command → state) cannot recurse. A bound subscription has
+  claimed its loop input: should a publisher in another process appear on its topic (a second
+  controller, a bad actor), its messages do not reach it; the runtime reports that publisher
+  (:func:`foreign_publishers`, between callbacks), and the node counts it. Before, the
+  subscription went back to the middleware and took both publishers' messages: a command
+  re-stamped to arrive first was applied instead of the genuine one. (DDS-Security, which could
+  refuse such a writer, is compiled out of the PyPI wheels' Fast DDS; with a stock ROS 2 install,
+  SROS2 enclaves do it for every layout.)
 
 A subscription's callback never takes its node down: an exception it raises (any but a
 shutdown or a peer timeout, which end the node on purpose) is contained, counted in the node's
@@ -108,8 +112,8 @@ def local_publishers(topic: str) -> List[LocalPublisher]:
 
 
 class LocalSubscription:
-    """A raw subscription that takes its messages from the publishers of its process when
-    every publisher of its topic is there (module docstring)."""
+    """A raw subscription that takes its messages from the publishers of its process when its
+    topic has any there, and from them only (module docstring)."""
 
     def __init__(self, node: Node, message_type: type, topic: str,
                  callback: Callable[[bytes], None], qos: QoSProfile, control_path: bool) -> None:
@@ -123,9 +127,10 @@ class LocalSubscription:
         self.bound: List[Tuple[LocalPublisher, Tap]] = []
 
     def bind(self) -> bool:
-        """Take the topic from its publishers in this process if every publisher is here."""
+        """Take the topic from its publishers in this process, if it has any, and from them
+        only (the others are reported: :func:`foreign_publishers`)."""
         publishers = local_publishers(self.topic)
-        if self.bound or not publishers or self.node.count_publishers(self.topic) != len(publishers):
+        if self.bound or not publishers:
             return False
         # first what a publisher kept: the middleware's reader may not have delivered it yet
         for publisher in publishers:
@@ -137,15 +142,6 @@ class LocalSubscription:
         self.node.destroy_subscription(self.subscription)
         self.subscription = None
         return True
-
-    def unbind(self) -> None:
-        """Back to the middleware (a publisher in another process appeared)."""
-        self.subscription = self.node.create_subscription(self.message_type, self.topic,
-                                                          self._from_middleware, self.qos, raw=True)
-        for publisher, tap in self.bound:
-            publisher.remove_tap(tap)
-            publisher.local_readers -= 1
-        self.bound = []
 
     def _from_middleware(self, message: Any) -> None:
         count_from_middleware()
@@ -195,17 +191,22 @@ def bind(nodes: List[Node]) -> List[str]:
             for s in _SUBSCRIPTIONS.get(node, []) if s.bind()]
 
 
-def check(nodes: List[Node]) -> List[str]:
-    """Subscriptions of ``nodes`` bound to local publishers whose topic has gained a publisher
-    elsewhere go back to the middleware; 'node: topic' for each."""
-    moved = []
+def foreign_publishers(nodes: List[Node]) -> List[Tuple[Node, str, List[str]]]:
+    """``(node, topic, names)`` for each subscription of ``nodes`` bound to publishers of this
+    process whose topic also has publishers elsewhere (``names``: their nodes). The subscription
+    stays bound: it takes its loop input from the publishers it claimed, and the others' messages
+    never reach it (as one ros2_control controller claims a command interface)."""
+    found = []
     for node in nodes:
         for subscription in _SUBSCRIPTIONS.get(node, []):
-            count = len(subscription.bound)
-            if count and node.count_publishers(subscription.topic) > count:
-                subscription.unbind()
-                moved.append(f'{node.get_name()}: {subscription.topic}')
-    return moved
+            if subscription.bound and node.count_publishers(subscription.topic) > len(subscription.bound):
+                local = [publisher.node_name for publisher, _ in subscription.bound]
+                names = [info.node_name for info in node.get_publishers_info_by_topic(subscription.topic)]
+                for name in local:
+                    if name in names:
+                        names.remove(name)
+                found.append((node, subscription.topic, sorted(names)))
+    return found
 
 
 def deliver() -> bool:

@@ -28,7 +28,7 @@ sample published even when the stop comes right after the plant's last step.
 import gc
 import os
 import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -150,6 +150,7 @@ class _Runtime:
                 self.logger.info(f'{pair}: taken from its publisher in this process')
         self.checks = [n.check for n in nodes if hasattr(n, 'check')]
         self.twins = [TwinPublishers(n) for n in nodes]
+        self.foreign: Dict[Tuple[str, str], List[str]] = {}   # (node, topic) -> warned about
         self.next_check = self.next_twin_check = time.monotonic()
 
     def between(self) -> None:
@@ -160,9 +161,12 @@ class _Runtime:
             self.next_check = now + CHECK_PERIOD
             for check in self.checks:
                 check()
-            for pair in intra_process.check(self.nodes):
-                self.logger.warning(f'{pair}: a publisher in another process appeared; taken '
-                                    'through the middleware from now on')
+            for node, topic, names in intra_process.foreign_publishers(self.nodes):
+                if self.foreign.get((node.get_name(), topic)) != names:
+                    self.foreign[(node.get_name(), topic)] = names
+                    node.get_logger().warning(
+                        f'{topic}: publisher(s) {", ".join(names)} in another process ignored; '
+                        f'{node.get_name()} takes {topic} from the one in its process it claimed')
         if now >= self.next_twin_check:
             self.next_twin_check = now + TWIN_CHECK_PERIOD
             for twin in self.twins:

@@ -253,7 +253,9 @@ class Wire:
     def read_applied(self, data: bytes) -> List[Applied]:
         """The steps of an AppliedCommandBatch, in its order.
 
-        :raises InvalidInput: if the bytes are not an AppliedCommandBatch.
+        :raises InvalidInput: if the bytes are not an AppliedCommandBatch (``encoding``), or a
+            step applied a command answering a later state than the step's (``out_of_bounds``:
+            a command answers a state measured at or before the step it is applied over).
         """
         fast, msg = _read(self.applied, data, 'AppliedCommandBatch')
         if fast is not None:
@@ -262,6 +264,11 @@ class Wire:
             elements = [{'header.stamp': stamp_ns(m.header.stamp),
                          'command_stamp': stamp_ns(m.command_stamp), 'hold': m.hold,
                          'saturated': m.saturated} for m in msg.steps]
+        for e in elements:
+            if not e['hold'] and e['command_stamp'] > e['header.stamp']:
+                raise InvalidInput('out_of_bounds', f'AppliedCommand at t = '
+                                   f'{e["header.stamp"] * 1e-9:.3f} s applied a command answering '
+                                   f't = {e["command_stamp"] * 1e-9:.3f} s, a later state')
         return [Applied(e['header.stamp'], None if e['hold'] else e['command_stamp'],
                         bool(e['saturated'])) for e in elements]
 

@@ -282,3 +282,13 @@ def test_a_plan_carries_its_following_rows_and_a_reader_adopts_their_count():
     with pytest.raises(InvalidInput, match=r'AccelerationCommand.qdd_following\[7\]') as error:
         bounded.read_plan(absurd)
     assert error.value.kind == 'out_of_bounds'
+
+
+def test_an_applied_command_answering_a_later_state_is_out_of_bounds():
+    wire = Wire(JOINTS)
+    later = [Applied(1_000_000, 2_000_000, False)]
+    with pytest.raises(InvalidInput, match='a later state') as error:
+        wire.read_applied(wire.encode_applied(1_000_000, later, [False]))
+    assert error.value.kind == 'out_of_bounds'
+    held = [Applied(1_000_000, None, False)]   # a held step has no command: nothing to compare
+    assert wire.read_applied(wire.encode_applied(1_000_000, held, [False])) == held
