@@ -11,7 +11,8 @@ naming it. Realtime: it answers the newest state at once with the newest model v
 and the newest acceleration command that has begun; when its period has ended (the MPC late), it
 goes on with the command's following rows, the plan's q̈_d for the periods after (a plan is a
 function of time, fl_mpc.pipeline), up to ``max_plan_age`` after the first period ended and as
-far as the plan reaches; with none such it answers no state until one comes (the newest then) and the plant,
+far as the plan reaches; with none such it answers no state until one comes (the newest then)
+and the plant,
 missing a fresh command, holds the arm (fl_sim.plant_node). It takes the states newest-first (a
 history of one).
 
@@ -216,7 +217,8 @@ class ControllerNode(Node):
         row = (stamp - valid_from) // plan.valid_for
         if row == 0:
             return plan.stamp, plan.qdd
-        if row > len(plan.following) or stamp - (valid_from + plan.valid_for) > self.max_plan_age_ns:
+        ended = valid_from + plan.valid_for
+        if row > len(plan.following) or stamp - ended > self.max_plan_age_ns:
             return None
         self.status.commands_on_ended_plan += 1
         return plan.stamp, plan.following[row - 1]

@@ -199,13 +199,14 @@ def foreign_publishers(nodes: List[Node]) -> List[Tuple[Node, str, List[str]]]:
     found = []
     for node in nodes:
         for subscription in _SUBSCRIPTIONS.get(node, []):
-            if subscription.bound and node.count_publishers(subscription.topic) > len(subscription.bound):
+            topic = subscription.topic
+            if subscription.bound and node.count_publishers(topic) > len(subscription.bound):
                 local = [publisher.node_name for publisher, _ in subscription.bound]
-                names = [info.node_name for info in node.get_publishers_info_by_topic(subscription.topic)]
+                names = [info.node_name for info in node.get_publishers_info_by_topic(topic)]
                 for name in local:
                     if name in names:
                         names.remove(name)
-                found.append((node, subscription.topic, sorted(names)))
+                found.append((node, topic, sorted(names)))
     return found
 
 

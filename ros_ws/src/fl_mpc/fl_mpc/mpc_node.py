@@ -61,8 +61,8 @@ class MpcNode(Node):
                                     'for the preview of a tick', (0.01, 3600.0))
         model = nominal_model(self)
         self.names = list(model.joint_names)
-        self.wire = Wire(self.names, settings.preview_points, InputBounds.from_limits(model.limits),
-                         plan_rows=settings.horizon - 1)   # the fast path of its messages
+        self.wire = Wire(self.names, settings.preview_points,   # the fast path of its messages
+                         InputBounds.from_limits(model.limits), plan_rows=settings.horizon - 1)
         self.period_ns, self.lead = settings.period_ns, settings.lead
         try:
             self.planner = build_planner(model.limits, settings)

@@ -105,7 +105,8 @@ class PipelinedPlanner:
     def plan(self, t_j: float, q_j: np.ndarray, qd_j: np.ndarray,
              reference_preview: Optional[ReferencePreview] = None,
              deadline_ns: Optional[int] = None) -> PlanCommand:
-        """The command for [t_j + L T, t_j + (L+1) T) from the state (q_j, q̇_j) measured at t_j [s].
+        """The command for [t_j + L T, t_j + (L+1) T) from the state (q_j, q̇_j) measured at
+        t_j [s].
 
         Called once per period T (t_j increasing) or, skipping ticks, m periods after the
         previous call (t_j rounded to whole periods; see the module docstring).

@@ -84,12 +84,13 @@ def test_a_call_after_skipped_ticks_starts_from_the_row_the_controller_applies(i
     row = first.plan[2]
     direct = Mpc(iiwa_limits)
     direct.solve(q0 + PERIOD * qd0, qd0, np.zeros(7),
-                 *reference.preview(PERIOD + PERIOD * np.arange(1, HORIZON + 1)))   # same warm start
+                 *reference.preview(PERIOD + PERIOD * np.arange(1, HORIZON + 1)))   # warm start
     expected = direct.solve(q3 + PERIOD * qd3 + 0.5 * PERIOD ** 2 * row, qd3 + PERIOD * row, row,
                             *reference.preview(4 * PERIOD + PERIOD * np.arange(1, HORIZON + 1)))
     solved = expected.solved
     assert solved.sum() >= 3
-    np.testing.assert_allclose(command.plan[:, solved], expected.qdd[:, solved], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.plan[:, solved], expected.qdd[:, solved], rtol=0,
+                               atol=1e-12)
     np.testing.assert_array_equal(command.plan[:-3, ~solved], first.plan[3:, ~solved])
     assert command.valid_from == 4 * PERIOD
 
@@ -127,7 +128,8 @@ def test_a_lead_of_two_periods_plans_from_the_state_advanced_under_both_committe
     expected = direct.solve(q, qd, row,
                             *reference.preview(3 * PERIOD + PERIOD * np.arange(1, HORIZON + 1)))
     solved = expected.solved
-    np.testing.assert_allclose(second.plan[:, solved], expected.qdd[:, solved], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(second.plan[:, solved], expected.qdd[:, solved], rtol=0,
+                               atol=1e-9)
     np.testing.assert_array_equal(planner.committed, np.vstack([np.zeros(7), row]))
     with pytest.raises(ValueError, match='lead'):
         PipelinedPlanner(Mpc(iiwa_limits), reference.preview, lead=0)

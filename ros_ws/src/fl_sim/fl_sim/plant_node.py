@@ -470,7 +470,7 @@ class PlantNode(Node):
         took 0.8 ms more)."""
         stamp = leading_stamp_ns(self.state)
         if self.throttle_period_ns and (stamp % self.throttle_period_ns == 0 or self._last(stamp)):
-            self.throttle_pub.publish(self.state)   # and the last one: the reference's last demands
+            self.throttle_pub.publish(self.state)   # and the last: the reference's last demands
         if stamp % self.batch_period_ns == 0:
             self._publish_batch(stamp - self.period_ns)
         if stamp % self.clock_period_ns == 0:
