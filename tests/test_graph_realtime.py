@@ -51,12 +51,16 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
     # however late (max_command_age 1 s): here the pairing is the subject, not the hold; and
     # without the safety monitor, which commands that late can trip (a wrist joint 0.4 % over
-    # its velocity limit after 1.1 s, one run in two).
+    # its velocity limit after 1.1 s, one run in two). Unpinned, at the default policy: the
+    # real-time priorities are test_graph_scheduling's subject, and beside another test's graph
+    # a FIFO MPC of the separate layout once did not stop within 10 s of SIGINT (1 of 9 loaded
+    # runs; its stack in the EventsExecutor's spin_once; not seen alone in 7).
     result = run_graph(GraphOptions(duration=SECONDS, mode='realtime', gp='none', layout=layout,
                                     record=tmp_path / 'rt.mcap', run_dir=tmp_path / 'rt',
-                                    progress=False, parameters={'reference': gentle_task(),
-                                                                'plant': {'max_command_age': 1.0,
-                                                                          'safety_monitor': False}}))
+                                    progress=False, pin=False,
+                                    parameters={'reference': gentle_task(),
+                                                'plant': {'max_command_age': 1.0,
+                                                          'safety_monitor': False}}))
     assert result.exit_code == 0, result.message
     assert result.wall_time >= SECONDS
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command',
