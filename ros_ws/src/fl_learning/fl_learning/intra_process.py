@@ -27,7 +27,7 @@ Here the graph's nodes create their publishers and subscriptions through this mo
   publish, so a loop of nodes (state → command → state) cannot recurse. A bound subscription has
   claimed its loop input: should a publisher in another process appear on its topic (a second
   controller, a bad actor), its messages do not reach it; the runtime reports that publisher
-  (:func:`foreign_publishers`, between callbacks), and the node counts it. Before, the
+  (:func:`foreign_publishers`, between callbacks) in the node's log. Before, the
   subscription went back to the middleware and took both publishers' messages: a command
   re-stamped to arrive first was applied instead of the genuine one. (DDS-Security, which could
   refuse such a writer, is compiled out of the PyPI wheels' Fast DDS; with a stock ROS 2 install,
@@ -118,7 +118,7 @@ class LocalSubscription:
     def __init__(self, node: Node, message_type: type, topic: str,
                  callback: Callable[[bytes], None], qos: QoSProfile, control_path: bool) -> None:
         callback = contained(node, node.resolve_topic_name(topic), callback)
-        self.node, self.message_type, self.callback, self.qos = node, message_type, callback, qos
+        self.node, self.callback = node, callback
         self.ready = _CONTROL_PATH_READY if control_path else _READY
         self.subscription = node.create_subscription(message_type, topic, self._from_middleware,
                                                      qos, raw=True)

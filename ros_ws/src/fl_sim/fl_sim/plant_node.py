@@ -58,7 +58,6 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from fl_learning import qos, topics
-from fl_learning.cdr import leading_stamp_ns
 from fl_learning.conversions import time_msg
 from fl_learning.event_loop import EventLoop
 from fl_learning.node_runtime import ConfigurationError, Watchdog, run_node
@@ -166,7 +165,7 @@ class PlantNode(Node):
         self.latest: Optional[tuple] = None   # realtime: (stamp, τ) of the newest valid command
         self.latest_wall = 0.0
         self.effort = np.zeros(self.nominal.n)   # applied over the step before the current one
-        self.state = b''   # the last /joint_states sent
+        self.state, self.state_stamp = b'', 0   # the last /joint_states sent, its stamp [ns]
         self.hold_logged = -HOLD_LOG_PERIOD   # wall time of the last hold warning
         self.hold_said = False                # the last hold/resume line said holding
         self.started = False      # ~/start called (or autostart condition met)
@@ -457,8 +456,8 @@ class PlantNode(Node):
     def _publish_state(self, beside: bool = True) -> None:
         """x_k on /joint_states (its effort: the torque applied over the step before, zero at
         k = 0), and with ``beside`` what is due beside it (:meth:`_publish_beside`)."""
-        self.state = self.wire.encode_state(self.plant.k * self.period_ns, *self.plant.measure(),
-                                            self.effort)
+        self.state_stamp = self.plant.k * self.period_ns
+        self.state = self.wire.encode_state(self.state_stamp, *self.plant.measure(), self.effort)
         self.state_pub.publish(self.state)
         if beside:
             self._publish_beside()
@@ -468,7 +467,7 @@ class PlantNode(Node):
         and /clock; messages for other processes, which realtime sends once the step is applied
         (each costs the loop a delivery by the middleware: measured, the steps that sent them
         took 0.8 ms more)."""
-        stamp = leading_stamp_ns(self.state)
+        stamp = self.state_stamp
         if self.throttle_period_ns and (stamp % self.throttle_period_ns == 0 or self._last(stamp)):
             self.throttle_pub.publish(self.state)   # and the last: the reference's last demands
         if stamp % self.batch_period_ns == 0:
