@@ -43,6 +43,7 @@ from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
 from fl_learning.intra_process import create_publisher, create_subscription
+from fl_learning.model_points import PointsReceiver
 from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import ModelReading, PlanReading, Wire
@@ -73,6 +74,7 @@ class ControllerNode(Node):
         self.n = self.model.n
         self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
         self.core = CompensatedFL(self.model, effort_bound=self.wire.bounds.effort)
+        self.model_points = PointsReceiver()   # the points versions refer to
         self.core.compensation = compensation
 
         self.rejections = RejectionCounter(self.get_logger().warning)
@@ -123,7 +125,7 @@ class ControllerNode(Node):
 
     def _on_model(self, data: bytes) -> None:
         try:
-            version = self.wire.read_model(data)
+            version = self.wire.read_model(data, self.model_points)
         except InvalidInput as error:
             return self._reject(topics.MISMATCH_MODEL, error)
         self.status.model_versions_received += 1

@@ -32,6 +32,7 @@ from fl_learning.fit_worker import NICE, FitWorker
 from fl_learning.gp import OnlineLearner
 from fl_learning.gp.learner import CHANGE_RESPONSES
 from fl_learning.learning import ModelVersion
+from fl_learning.model_points import PointsSender
 from fl_learning.node_runtime import ConfigurationError, run_node
 from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
@@ -67,6 +68,7 @@ class LearnerNode(Node):
         self.model = nominal_model(self)
         self.names = list(self.model.joint_names)
         self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
+        self.points = PointsSender()   # a version's unchanged points are not sent again
         self.period_ns = round(1e9 / settings.rate)
         self.gp = settings.gp
         loaded = None
@@ -142,7 +144,7 @@ class LearnerNode(Node):
         self.model_pub.publish(self.wire.encode_model(
             self.schedule.samples_before(version.index) * period, version.index,
             version.valid_from * period, (version.valid_until - version.valid_from) * period,
-            version.samples_absorbed, version.model))
+            version.samples_absorbed, version.model, self.points))
         if self.last_x is not None:   # what the controller pays to evaluate it
             n, x = self.model.n, self.last_x
             began = time.perf_counter()

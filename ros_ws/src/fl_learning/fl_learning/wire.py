@@ -25,6 +25,7 @@ from fl_learning.conversions import duration_msg, stamp_ns, time_msg, to_field
 from fl_learning.fixed_layout import FixedBatchLayout, FixedLayout
 from fl_learning.transitions import Applied, State
 from fl_learning.input_bounds import InputBounds
+from fl_learning.model_points import PointsReceiver, PointsSender
 from fl_learning.validation import InvalidInput, finite_vector, same_names, within
 
 
@@ -273,9 +274,14 @@ class Wire:
                         bool(e['saturated'])) for e in elements]
 
     def encode_model(self, stamp: int, version: int, valid_from: int, valid_for: int,
-                     samples_absorbed: int, model: gp.PosteriorMean) -> bytes:
-        """A MismatchModel of ``model`` (times in ns)."""
+                     samples_absorbed: int, model: gp.PosteriorMean,
+                     sender: Optional[PointsSender] = None) -> bytes:
+        """A MismatchModel of ``model`` (times in ns); with ``sender``, the terms whose points
+        it sent before go without them (fl_learning.model_points)."""
         features = model.features
+        points = [term.points for term in model.terms]
+        points_versions = (sender.points_versions(version, points) if sender is not None
+                           else [version] * len(points))
         return serialize_message(MismatchModel(
             header=Header(stamp=time_msg(stamp)), version=version, valid_from=time_msg(valid_from),
             valid_for=duration_msg(valid_for), name=self.names, samples_absorbed=samples_absorbed,
@@ -284,16 +290,20 @@ class Wire:
             velocity_feature_width=features.velocity_feature_width,
             terms=[KernelExpansion(dim=term.dim, signal_variance=to_field(term.signal_variance),
                                    length_scales=to_field(term.length_scales.ravel()),
-                                   points=to_field(term.points.ravel()),
+                                   points=(to_field(term.points.ravel())
+                                           if points_version == version else []),
+                                   points_version=points_version,
                                    weights=to_field(term.weights.ravel()))
-                   for term in model.terms]))
+                   for term, points_version in zip(model.terms, points_versions)]))
 
-    def read_model(self, data: bytes) -> ModelReading:
-        """A validated MismatchModel for this robot's joints.
+    def read_model(self, data: bytes, receiver: Optional[PointsReceiver] = None) -> ModelReading:
+        """A validated MismatchModel for this robot's joints; ``receiver`` resolves the terms
+        sent without their points and keeps those of an accepted version (without one, every
+        term must carry its points).
 
         :raises InvalidInput: on other joints, inconsistent shapes, values that are not finite
-            (or not > 0 where they must be), more than :data:`MAX_MODEL_POINTS` points, or bytes
-            that are not a MismatchModel.
+            (or not > 0 where they must be), more than :data:`MAX_MODEL_POINTS` points, points
+            not received ('unresolved'), or bytes that are not a MismatchModel.
         """
         try:
             msg = deserialize_message(data, MismatchModel)
@@ -303,11 +313,14 @@ class Wire:
         valid_for = stamp_ns(msg.valid_for)
         if valid_for <= 0:
             raise InvalidInput('duration', f'valid_for must be > 0, got {valid_for} ns')
-        points = sum(len(term.points) // max(term.dim, 1) for term in msg.terms)
+        n = self.n
+        points = sum(max(len(term.weights) // n, len(term.points) // max(term.dim, 1))
+                     for term in msg.terms)
         if points > MAX_MODEL_POINTS:
             raise InvalidInput('size', f'MismatchModel has {points} points, at most '
                                f'{MAX_MODEL_POINTS} are accepted')
-        n = self.n
+        receiver = receiver or PointsReceiver()
+        term_points, points_versions = [], []
         try:
             features = gp.InputFeatures(gp.Normalization(_array(msg.input_scales),
                                                          _array(msg.output_scales)),
@@ -315,20 +328,33 @@ class Wire:
             if features.n_joints != n:
                 raise ValueError(f'{features.n_joints} output scales for {n} joints')
             terms = []
-            for term in msg.terms:
+            for index, term in enumerate(msg.terms):
                 dim = term.dim
                 if dim < 1 or len(term.points) % dim:
                     raise ValueError(f'{len(term.points)} point coordinates in dimension {dim}')
-                count = len(term.points) // dim
+                if term.points_version != msg.version and len(term.points):
+                    raise ValueError(f'term {index} has points and refers to those of version '
+                                     f'{term.points_version}')
+                try:
+                    resolved = receiver.resolve(msg.version, index, term.points_version,
+                                                _array(term.points).reshape(-1, dim))
+                except ValueError as error:
+                    raise InvalidInput('unresolved', f'MismatchModel {msg.version}: {error}') \
+                        from error
+                count = len(resolved)
                 terms.append(gp.KernelExpansion(
                     _array(term.length_scales).reshape(-1, dim) if len(term.length_scales) % dim == 0
-                    else _array(term.length_scales), _array(term.signal_variance),
-                    _array(term.points).reshape(count, dim),
+                    else _array(term.length_scales), _array(term.signal_variance), resolved,
                     _array(term.weights).reshape(n, count) if len(term.weights) == n * count
                     else _array(term.weights)))
+                term_points.append(terms[-1].points)
+                points_versions.append(term.points_version)
             model = gp.PosteriorMean(features, tuple(terms))
+        except InvalidInput:
+            raise
         except ValueError as error:
             raise InvalidInput('model', f'MismatchModel: {error}') from error
+        receiver.keep(msg.version, term_points, points_versions)
         return ModelReading(stamp_ns(msg.header.stamp), msg.version, stamp_ns(msg.valid_from),
                             valid_for, msg.samples_absorbed, model)
 

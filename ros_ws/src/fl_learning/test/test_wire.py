@@ -14,6 +14,7 @@ from fl_learning.cdr import ENCAPSULATION_SIZE, layout
 from fl_learning.fixed_layout import FixedLayout
 from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
+from fl_learning.model_points import PointsReceiver, PointsSender
 from fl_learning.wire import MAX_MODEL_POINTS, SAMPLE_FIELDS, Wire
 
 JOINTS = [f'joint_{i}' for i in range(1, 8)]
@@ -292,3 +293,34 @@ def test_an_applied_command_answering_a_later_state_is_out_of_bounds():
     assert error.value.kind == 'out_of_bounds'
     held = [Applied(1_000_000, None, False)]   # a held step has no command: nothing to compare
     assert wire.read_applied(wire.encode_applied(1_000_000, held, [False])) == held
+
+
+def test_a_version_with_the_points_sent_before_goes_without_them_and_predicts_the_same():
+    sender, receiver, wire = PointsSender(keyframe_versions=3), PointsReceiver(), Wire(JOINTS)
+    x = np.linspace(-1, 1, 21)
+    sent = model()
+    sizes = []
+    for version in range(5):
+        data = wire.encode_model(0, version, 0, 10_000_000, 0, sent, sender)
+        sizes.append(len(data))
+        reading = wire.read_model(data, receiver)
+        np.testing.assert_array_equal(reading.model.predict(x[:7], x[7:14], x[14:]),
+                                      sent.predict(x[:7], x[7:14], x[14:]))
+    # in full at versions 0 and 3 (the keyframe), by reference in between
+    assert sizes[1] == sizes[2] == sizes[4] < sizes[0] == sizes[3]
+    moved = model(points=6)   # other points: sent in full at once
+    assert len(wire.encode_model(0, 5, 0, 10_000_000, 0, moved, sender)) > sizes[0]
+
+
+def test_a_reference_to_points_not_received_is_refused_and_the_next_full_version_resolves():
+    sender, wire = PointsSender(keyframe_versions=3), Wire(JOINTS)
+    versions = [wire.encode_model(0, v, 0, 10_000_000, 0, model(), sender) for v in range(4)]
+    receiver = PointsReceiver()   # joined late: version 0 (the points) was not received
+    for lost in versions[1:3]:
+        with pytest.raises(InvalidInput) as error:
+            wire.read_model(lost, receiver)
+        assert error.value.kind == 'unresolved'
+    assert wire.read_model(versions[3], receiver).model.points == 10
+    with pytest.raises(InvalidInput) as error:   # and no receiver: the points must be there
+        wire.read_model(versions[1])
+    assert error.value.kind == 'unresolved'
