@@ -73,10 +73,11 @@ class Feed:
         self.batches.append(len(batch.samples))
 
 
-def start_dataset(processes, ros_node, tmp_path, steps: int, window: int):
+def start_dataset(processes, ros_node, tmp_path, steps: int, window: int, stride: int = 1):
     parameters = tmp_path / 'dataset.yaml'
     parameters.write_text(yaml.safe_dump({'dataset': {'ros__parameters': {
-        'robot_description': iiwa7_urdf(), 'sample_window': window, 'status_period': 0.001}}}))
+        'robot_description': iiwa7_urdf(), 'sample_window': window, 'status_period': 0.001,
+        'stride': stride}}}))
     process = processes('fl_learning', 'dataset', ['--ros-args', '--params-file', str(parameters)])
     publishers = {topic: ros_node.create_publisher(kind, topic, qos.LOOP) for topic, kind in (
         (topics.JOINT_STATES, JointState), (topics.TORQUE_COMMAND, TorqueCommand),
@@ -124,11 +125,13 @@ def test_the_dataset_averages_its_window_and_refuses_a_transition_sent_twice(pro
     assert feed.batches == [1] * steps   # one sample completed by each applied step here
 
 
-def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node, tmp_path):
+@pytest.mark.parametrize('stride', [1, 4])
+def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node, tmp_path, stride):
     """As the plant sends them: ten steps' states and commands, then what was applied over the
-    ten in one message; the ten samples go out in one batch, in step order."""
+    ten in one message; the samples the learner learns from (every stride-th: all ten, or those
+    ending at steps 0, 4 and 8) go out in one batch, in step order, each eq. 12's."""
     steps = 10
-    process, feed = start_dataset(processes, ros_node, tmp_path, steps, window=1)
+    process, feed = start_dataset(processes, ros_node, tmp_path, steps, window=1, stride=stride)
     for k in range(steps):
         feed.state(k)
         feed.command(k)
@@ -139,10 +142,14 @@ def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node
         return bool(feed.status) and feed.status[-1].commands_received == steps
     assert spin_until(ros_node, all_in, 10.0), process.log()
     feed.applied(*range(steps))
-    assert spin_until(ros_node, lambda: len(feed.samples) == steps, 10.0), process.log()
-    assert feed.batches == [steps]
-    assert [stamp_of(s) for s in feed.samples] == [k * PERIOD_NS for k in range(steps)]
+    sampled = list(range(0, steps, stride))
+    assert spin_until(ros_node, lambda: len(feed.samples) == len(sampled), 10.0), process.log()
+    assert feed.batches == [len(sampled)]
+    assert [stamp_of(s) for s in feed.samples] == [k * PERIOD_NS for k in sampled]
     assert all(s.usable for s in feed.samples)
+    for k, sample in zip(sampled, feed.samples):
+        np.testing.assert_allclose(sample.qdd_gramian, (feed.qd[k + 1] - feed.qd[k]) / 1e-3,
+                                   rtol=1e-9, atol=1e-9)
 
 
 def test_a_stop_requested_while_the_last_state_waits_still_publishes_its_sample(processes, ros_node,

@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fl_learning.model_points import PointsReceiver
 from fl_learning.settings import LearningSettings
+from fl_learning.wire import Wire
 from fl_msgs.msg import AccelerationCommand
 from fl_mpc.settings import PlannerSettings
 from fl_sim.bag import read_info, read_topics
@@ -72,10 +74,13 @@ def test_every_state_is_answered_and_every_step_recorded(runs, layout):
     assert sum(s.dropped for s in info.recorder_statistics().values()) == 0
     one_per_step = {'/joint_states': STEPS + 1, '/fl/torque_command': STEPS + 1,
                     '/fl/reference': STEPS + 1, '/fl_sim/ground_truth': STEPS,
-                    '/fl_sim/applied_command': STEPS, '/fl/samples': STEPS}
-    got = messages(bag, *one_per_step)
+                    '/fl_sim/applied_command': STEPS}
+    got = messages(bag, *one_per_step, '/fl/samples')
     for topic, count in one_per_step.items():
         assert [stamp(m) for m in got[topic]] == [k * PERIOD_NS for k in range(count)], topic
+    # a sample for every step the learner learns from
+    assert [stamp(m) for m in got['/fl/samples']] == [
+        k * PERIOD_NS for k in range(0, STEPS, LearningSettings().stride)]
     # the MPC: an initial command, then one plan per 5 ms period; /clock at 100 Hz
     plans = messages(bag, '/fl/acceleration_command')['/fl/acceleration_command']
     assert [p.status for p in plans[:1]] == [AccelerationCommand.STATUS_INITIAL]
@@ -115,6 +120,11 @@ def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
     assert [v.version for v in versions] == list(range(STEPS // period + 1))
     assert [c.model_version for c in got['/fl/torque_command']] == \
         [max(0, (k - delay) // period) for k in range(STEPS + 1)]
+    # the versions whose points are unchanged go without them, and every one resolves in order
+    assert sum(t.points_version < v.version for v in versions for t in v.terms) > len(versions) / 2
+    wire, receiver = Wire(JOINTS), PointsReceiver()
+    assert [wire.read_model(data, receiver).version
+            for data in raw(runs['separate'].bag, '/fl/mismatch_model')] == list(range(len(versions)))
 
 
 def test_same_seed_gives_the_same_joint_states_bit_for_bit_in_any_layout(runs):
@@ -135,8 +145,8 @@ def test_the_graph_equals_the_in_process_composition(runs, in_process):
 
 
 def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, tmp_path):
-    """dataset sample_window 4: one sample per step over [t_{k-3}, t_{k+1}], the first three
-    unusable, and the same loop as in process to the last bit."""
+    """dataset sample_window 4: a sample per learnt step k (every stride-th) over
+    [t_{k-3}, t_{k+1}], the first unusable, and the same loop as in process to the last bit."""
     window, steps = 4, 1000
     result = run_graph(lockstep(tmp_path, 'window', DEFAULT_LAYOUT, seconds=steps / 1000,
                                 nodes={'dataset': {'sample_window': window}}))
@@ -147,11 +157,11 @@ def test_a_sample_window_in_the_graph_equals_the_in_process_one(module_domain, t
     drops = {t: s.dropped for t, s in read_info(result.bag).recorder_statistics().items() if s.dropped}
     assert not drops, drops
     got = messages(result.bag, '/joint_states', '/fl/samples', '/fl/torque_command')
-    samples = got['/fl/samples']
-    assert [stamp(s) for s in samples] == [(k - window + 1) * PERIOD_NS for k in range(steps)]
+    samples, learnt = got['/fl/samples'], range(0, steps, LearningSettings().stride)
+    assert [stamp(s) for s in samples] == [(k - window + 1) * PERIOD_NS for k in learnt]
     assert [s.next_stamp.sec * 10**9 + s.next_stamp.nanosec for s in samples] == \
-        [(k + 1) * PERIOD_NS for k in range(steps)]
-    assert [s.usable for s in samples] == [False] * (window - 1) + [True] * (steps - window + 1)
+        [(k + 1) * PERIOD_NS for k in learnt]
+    assert [s.usable for s in samples] == [k >= window - 1 for k in learnt]
     assert expected.samples_absorbed[-1] > 200
     q = np.array([m.position for m in got['/joint_states']])[:steps]
     tau = np.array([m.effort for m in got['/fl/torque_command']])[:steps]

@@ -10,9 +10,13 @@ the sample ending at step k: the mean over the last ``sample_window`` N transiti
 (a batch of applied steps completes a batch of samples): the learner beside the loop wakes per
 batch, not per step.
 
-One sample is published per transition, usable or not (a saturated step, a hold command), so that
-the learner in lockstep can wait for sample k without guessing. Drops are counted by reason
-and reported on ``/fl/dataset_status``.
+The learner learns from every ``stride``-th sample (fl_learning.learning), so only those are made:
+the samples ending at a step e ≡ 0 (mod ``stride``), from the transitions of their windows; the
+others' transitions are paired and counted but not computed (3 of 4 at the default stride: the
+dataset's work in the loop's process, cut by as much). Each of those samples is published, usable
+or not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
+without guessing; ``stride`` must divide the learner's (fl_graph gives both the same). Drops are
+counted by reason and reported on ``/fl/dataset_status``.
 """
 
 import sys
@@ -30,7 +34,8 @@ from fl_learning.parameters import declare
 from fl_learning.rejections import RejectionCounter
 from fl_learning.robot_description import nominal_model
 from fl_learning.robot_model import RobotModel
-from fl_learning.sample_window import Sample, SampleWindow, transition_values
+from fl_learning.sample_window import (Sample, SampleWindow, in_sampled_window,
+                                       transition_values)
 from fl_learning.settings import LearningSettings
 from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Command, Transition, TransitionPairer
@@ -49,6 +54,9 @@ class DatasetNode(Node):
                           'of its transition before it is dropped', (0.001, 60.0))
         window = declare(self, 'sample_window', LearningSettings().sample_window, 'transitions '
                          'averaged into one sample (1: two consecutive states, the paper)', (1, 100))
+        self.stride = declare(self, 'stride', LearningSettings().stride, 'make the samples ending '
+                              'at every stride-th step only (a divisor of the learner\'s stride)',
+                              (1, 1000))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'DatasetStatus period [sim s]', (0.001, 10.0)))
         self.model: RobotModel = nominal_model(self)
@@ -68,7 +76,7 @@ class DatasetNode(Node):
         create_subscription(self, AppliedCommandBatch, topics.APPLIED_COMMAND, self._on_applied,
                             qos.LOOP)
         self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms, '
-                               f'{window} transition(s) per sample')
+                               f'{window} transition(s) per sample, one every {self.stride} steps')
 
     def _on_state(self, data: bytes) -> None:
         try:
@@ -107,14 +115,17 @@ class DatasetNode(Node):
         batch = []
         for transition in transitions:
             self.status.transitions += 1
+            index = transition.start.stamp // self.period_ns
+            if not in_sampled_window(index, self.stride, self.window.steps):
+                continue
             values = self._values(transition)
             try:
-                samples = self.window.add(transition.start.stamp // self.period_ns, values,
-                                          transition.reason)
+                samples = self.window.add(index, values, transition.reason)
             except ValueError as error:   # the same states and command sent twice
                 self._reject(topics.JOINT_STATES, InvalidInput('duplicate', str(error)))
                 continue
-            batch += [self._sample(sample) for sample in samples]
+            batch += [self._sample(sample) for sample in samples
+                      if sample.index % self.stride == 0]
         if batch:
             self.sample_pub.publish(self.wire.encode_samples(batch[-1]['next_stamp'], batch))
 

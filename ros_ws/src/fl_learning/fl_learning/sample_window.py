@@ -138,6 +138,12 @@ class Sample:
         return None if self.values is None else self.values.target
 
 
+def in_sampled_window(index: int, stride: int, steps: int) -> bool:
+    """Transition ``index`` is in the window of ``steps`` transitions of a sample ending at a
+    step e ≡ 0 (mod ``stride``): e − steps < index ≤ e for such an e."""
+    return (-index) % stride < steps
+
+
 class SampleWindow:
     """Sliding windows of ``steps`` transitions: one sample per transition index, once complete.
 

@@ -22,7 +22,7 @@ SPARSE_CAPACITY = 300   # the learner's sparse GP size (LearningSettings)
 @dataclass(frozen=True)
 class LearningSettings:
     """How the graph learns; the learner node's parameters have these defaults (and the dataset
-    node's ``sample_window``).
+    node's ``sample_window`` and ``stride``).
 
     Times are in seconds of sim time and converted to steps with ``rate`` and to sample counts
     with ``rate`` / ``stride``. Chosen on the paper's task with ``scripts/fl_study`` (20 s
@@ -58,7 +58,7 @@ class LearningSettings:
     novelty_threshold: float = 1e-3  # the sparse GP adds x when max_j γ_j / σ_f,j² exceeds it
     model_period: float = 0.01       # between model versions P [s]
     model_delay: float = 0.01        # from a version's last sample to its first use D [s]
-    stride: int = 4                  # learn from every stride-th sample
+    stride: int = 4                  # learn from every stride-th sample (the dataset makes only those)
     rate: float = 1000.0             # plant steps per sim second [Hz]
     first_fit_at: float = 2.0        # learning before the first hyperparameter fit [s] (0: never)
     refit_every: float = 5.0         # learning between fits [s] (0: no refits)

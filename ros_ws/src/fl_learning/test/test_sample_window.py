@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fl_learning.robot_model import RobotModel
-from fl_learning.sample_window import BEFORE_FIRST, SampleWindow, transition_values
+from fl_learning.sample_window import BEFORE_FIRST, SampleWindow, in_sampled_window, transition_values
 
 PERIOD = 1e-3
 
@@ -132,3 +132,10 @@ def test_old_transitions_are_forgotten_and_bad_sizes_refused(nominal):
         SampleWindow(0, 5)
     with pytest.raises(ValueError, match='horizon'):
         SampleWindow(4, 3)
+
+
+@pytest.mark.parametrize('stride, steps', [(1, 1), (4, 1), (4, 2), (4, 16), (5, 3)])
+def test_the_transitions_computed_are_those_of_the_windows_of_the_samples_learnt(stride, steps):
+    needed = {i for end in range(0, 400, stride) for i in range(end - steps + 1, end + 1)}
+    assert {i for i in range(-20, 200) if in_sampled_window(i, stride, steps)} & set(range(200)) \
+        == needed & set(range(200))
