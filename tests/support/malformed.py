@@ -64,9 +64,13 @@ def acceleration_command(kind: str) -> AccelerationCommand:
 
 
 def applied_commands(kind: str) -> AppliedCommandBatch:
-    """A step that applied a command answering a state 1000 s later. An applied command has
-    stamps and flags only: every kind is its absurd one."""
-    step = AppliedCommand(header=_header(), command_stamp=Time(sec=STAMP.sec + 1000), fresh=True)
+    """A step of the drive's report; its absurd kind has both a 1e200 value and a command
+    answering a state 1000 s later."""
+    command_stamp = Time(sec=STAMP.sec + 1000) if kind == 'absurd' else STAMP
+    step = AppliedCommand(header=_header(), name=_names(kind), command_stamp=command_stamp,
+                          fresh=True, **{field: _values(kind) for field in (
+                              'position', 'velocity', 'position_next', 'velocity_next',
+                              'qdd_desired', 'compensation', 'effort')})
     return AppliedCommandBatch(header=_header(), steps=[step])
 
 
@@ -106,9 +110,9 @@ def reference_trajectory(kind: str) -> JointTrajectory:
 
 # topic -> (message type, builder of the malformed message of a kind, nodes that subscribe)
 MALFORMED: Dict[str, Tuple[type, object, Tuple[str, ...]]] = {
-    '/joint_states': (JointState, joint_state, ('controller', 'dataset')),
+    '/joint_states': (JointState, joint_state, ('controller',)),
     '/joint_states_throttle': (JointState, joint_state, ('mpc', 'reference')),
-    '/fl/torque_command': (TorqueCommand, torque_command, ('plant', 'dataset')),
+    '/fl/torque_command': (TorqueCommand, torque_command, ('plant',)),
     '/fl_sim/applied_command': (AppliedCommandBatch, applied_commands, ('dataset',)),
     '/fl/acceleration_command': (AccelerationCommand, acceleration_command, ('controller',)),
     '/fl/samples': (LearningSampleBatch, learning_samples, ('learner',)),

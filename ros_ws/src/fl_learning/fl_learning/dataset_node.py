@@ -1,30 +1,31 @@
 """dataset: learning samples (eq. 12) from consecutive states, without any torque measurement.
 
-Pairs x_k, x_{k+1} (``/joint_states``) with the TorqueCommand the drive applied over the step
-(``/fl_sim/applied_command`` names it by stamp, in batches of steps; ``/fl/torque_command``
-carries its q̈_d and f), reconstructs q̈_g,k with the controllability Gramian
-(fl_learning.gramian), forms Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples``
-the sample ending at step k: the mean over the last ``sample_window`` N transitions
-(fl_learning.sample_window; N = 1: the paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window
-[t_{k−N+1}, t_{k+1}]. The samples an input completes go out together, in one LearningSampleBatch
-(a batch of applied steps completes a batch of samples): the learner beside the loop wakes per
-batch, not per step.
+Takes what the drive did over each step (``/fl_sim/applied_command``, in the plant's batches): the
+states x_k, x_{k+1} it measured and the command it applied between them (its q̈_d and f, which in
+realtime may answer an older state; fl_learning.transitions). From each transition it
+reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian), forms
+Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at step k:
+the mean over the last ``sample_window`` N transitions (fl_learning.sample_window; N = 1: the
+paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1}]. The samples a batch
+completes go out together, in one LearningSampleBatch. No per-step message reaches the node, so
+it runs beside the 1 kHz loop (with the learner, fl_graph's default layout), not in its process.
 
 The learner learns from every ``stride``-th sample (fl_learning.learning), so only those are made:
 the samples ending at a step e ≡ 0 (mod ``stride``), from the transitions of their windows; the
-others' transitions are paired and counted but not computed (3 of 4 at the default stride: the
-dataset's work in the loop's process, cut by as much). Each of those samples is published, usable
-or not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
-without guessing; ``stride`` must divide the learner's (fl_graph gives both the same). Drops are
-counted by reason and reported on ``/fl/dataset_status``.
+others' transitions are counted but not computed. Each of those samples is published, usable or
+not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
+without guessing; ``stride`` must divide the learner's (fl_graph gives both the same). Unusable
+transitions are counted by reason and reported on ``/fl/dataset_status``.
 """
 
 import sys
 import time
+from typing import List
 
-from fl_msgs.msg import AppliedCommandBatch, DatasetStatus, LearningSampleBatch, TorqueCommand
+from collections import Counter
+
+from fl_msgs.msg import AppliedCommandBatch, DatasetStatus, LearningSampleBatch
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from fl_learning import qos, topics
@@ -38,7 +39,7 @@ from fl_learning.sample_window import (Sample, SampleWindow, in_sampled_window,
                                        transition_values)
 from fl_learning.settings import LearningSettings
 from fl_learning.intra_process import create_publisher, create_subscription
-from fl_learning.transitions import Command, Transition, TransitionPairer
+from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
@@ -50,8 +51,6 @@ class DatasetNode(Node):
         super().__init__('dataset')
         rate = declare(self, 'rate', 1000.0, 'plant steps per second of sim time [Hz]',
                        (10.0, 10000.0))
-        horizon = declare(self, 'pairing_horizon', 0.5, 'sim seconds a part waits for the rest '
-                          'of its transition before it is dropped', (0.001, 60.0))
         window = declare(self, 'sample_window', LearningSettings().sample_window, 'transitions '
                          'averaged into one sample (1: two consecutive states, the paper)', (1, 100))
         self.stride = declare(self, 'stride', LearningSettings().stride, 'make the samples ending '
@@ -64,80 +63,60 @@ class DatasetNode(Node):
         self.wire = Wire(self.names, bounds=InputBounds.from_limits(self.model.limits))
         self.period_ns = round(1e9 / rate)
         self.period = self.period_ns * 1e-9
-        self.pairer = TransitionPairer(self.period_ns, round(horizon * 1e9))
-        self.window = SampleWindow(window, round(horizon * rate) + window)
+        self.window = SampleWindow(window, window)   # the steps come in order
+        self.unusable: Counter = Counter()   # unusable transitions by reason
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.status = DatasetStatus()
+        self.next_status = 0   # [ns] the stamp of the next status report
 
         self.sample_pub = create_publisher(self, LearningSampleBatch, topics.SAMPLES, qos.LOOP)
         self.status_pub = create_publisher(self, DatasetStatus, topics.DATASET_STATUS, qos.STATUS)
-        create_subscription(self, JointState, topics.JOINT_STATES, self._on_state, qos.LOOP)
-        create_subscription(self, TorqueCommand, topics.TORQUE_COMMAND, self._on_command, qos.LOOP)
         create_subscription(self, AppliedCommandBatch, topics.APPLIED_COMMAND, self._on_applied,
                             qos.LOOP)
         self.get_logger().info(f'dataset ready: {self.model.n} joints, T = {self.period * 1e3:g} ms, '
                                f'{window} transition(s) per sample, one every {self.stride} steps')
-
-    def _on_state(self, data: bytes) -> None:
-        try:
-            state = self.wire.read_state(data)
-        except InvalidInput as error:
-            return self._reject(topics.JOINT_STATES, error)
-        self.status.states_received += 1
-        self._publish(self.pairer.add_state(state))
-        if state.stamp % self.status_period_ns == 0:
-            self._publish_status(state.stamp)
-
-    def _on_command(self, data: bytes) -> None:
-        try:
-            reading = self.wire.read_torque(data)
-        except InvalidInput as error:
-            return self._reject(topics.TORQUE_COMMAND, error)
-        self.status.commands_received += 1
-        self._publish(self.pairer.add_command(Command(reading.stamp, reading.qdd_desired,
-                                                      reading.compensation, reading.effort)))
 
     def _on_applied(self, data: bytes) -> None:
         try:
             steps = self.wire.read_applied(data)
         except InvalidInput as error:
             return self._reject(topics.APPLIED_COMMAND, error)
-        self.status.applied_received += len(steps)
-        self._publish([transition for applied in steps
-                       for transition in self.pairer.add_applied(applied)])
+        self._publish(steps)
+        stamp = steps[-1].stamp if steps else -1
+        if stamp >= self.next_status:
+            self._publish_status(stamp)
 
     def _reject(self, topic: str, error: InvalidInput) -> None:
         self.rejections.reject(topic, error.kind, str(error))
         self.status.inputs_rejected += 1
 
-    def _publish(self, transitions: list) -> None:
-        """The samples ``transitions`` complete, in one batch."""
+    def _publish(self, steps: List[Applied]) -> None:
+        """The samples ``steps`` complete, in one batch."""
         batch = []
-        for transition in transitions:
+        for step in steps:
             self.status.transitions += 1
-            index = transition.start.stamp // self.period_ns
+            index = step.stamp // self.period_ns
             if not in_sampled_window(index, self.stride, self.window.steps):
                 continue
-            values = self._values(transition)
+            reason = step.unusable_reason
+            if reason is not None:
+                self.unusable[reason] += 1
             try:
-                samples = self.window.add(index, values, transition.reason)
-            except ValueError as error:   # the same states and command sent twice
-                self._reject(topics.JOINT_STATES, InvalidInput('duplicate', str(error)))
+                samples = self.window.add(index, None if reason else self._values(step), reason)
+            except ValueError as error:   # the same step sent twice
+                self._reject(topics.APPLIED_COMMAND, InvalidInput('duplicate', str(error)))
                 continue
             batch += [self._sample(sample) for sample in samples
                       if sample.index % self.stride == 0]
         if batch:
             self.sample_pub.publish(self.wire.encode_samples(batch[-1]['next_stamp'], batch))
 
-    def _values(self, transition: Transition):
-        """The transition's sample values, None if it is unusable."""
-        if not transition.usable:
-            return None
-        start, end, command = transition.start, transition.end, transition.command
+    def _values(self, step: Applied):
+        """The sample values of a usable step's transition."""
         began = time.perf_counter()
-        values = transition_values(self.model, start.q, start.qd, end.q, end.qd,
-                                   command.qdd_desired, command.compensation, self.period,
-                                   command.effort if transition.stale else None)
+        values = transition_values(self.model, step.q, step.qd, step.q_next, step.qd_next,
+                                   step.qdd_desired, step.compensation, self.period,
+                                   step.effort if step.stale else None)
         self.status.estimate_time_us = (time.perf_counter() - began) * 1e6
         return values
 
@@ -155,10 +134,11 @@ class DatasetNode(Node):
                 'target': values.target}
 
     def _publish_status(self, stamp: int) -> None:
+        self.next_status = (stamp // self.status_period_ns + 1) * self.status_period_ns
         self.status.header = Header(stamp=time_msg(stamp))
-        reasons = sorted(self.pairer.dropped)
+        reasons = sorted(self.unusable)
         self.status.drop_reasons = reasons
-        self.status.drop_counts = [self.pairer.dropped[r] for r in reasons]
+        self.status.drop_counts = [self.unusable[r] for r in reasons]
         self.status_pub.publish(self.status)
 
 

@@ -58,6 +58,10 @@ class ModelReading:
     model: gp.PosteriorMean
 
 
+#: The joint vectors of an AppliedCommand, in its order.
+APPLIED_ARRAYS = ('position', 'velocity', 'position_next', 'velocity_next', 'qdd_desired',
+                  'compensation', 'effort')
+
 #: Most kernel points a MismatchModel may hold over its terms (a bad one cannot exhaust memory).
 MAX_MODEL_POINTS = 100_000
 #: Most rows of an acceleration command read on the fast path (fl_mpc's horizon is at most 200).
@@ -125,9 +129,10 @@ class Wire:
             LearningSample(name=self.names, q=zeros, qd=zeros, qdd_desired=zeros,
                            qdd_gramian=zeros, compensation=zeros, target=zeros, usable=True),
             SAMPLE_FIELDS)
-        self.applied = FixedBatchLayout(AppliedCommandBatch, 'steps', AppliedCommand(),
-                                        ['header.stamp', 'command_stamp', 'hold', 'fresh',
-                                         'saturated'])
+        self.applied = FixedBatchLayout(
+            AppliedCommandBatch, 'steps',
+            AppliedCommand(name=self.names, **{field: zeros for field in APPLIED_ARRAYS}),
+            ['header.stamp', 'command_stamp', 'hold', 'fresh', 'saturated', *APPLIED_ARRAYS])
         self.ground_truth = FixedBatchLayout(
             GroundTruthBatch, 'steps',
             GroundTruth(name=self.names, qdd_mean=zeros, qdd_start=zeros, mismatch_torque=zeros,
@@ -172,13 +177,16 @@ class Wire:
             setattr(message, field, to_field(sample[field]))
         return message
 
-    def encode_applied(self, stamp: int, steps: Sequence[Applied], fresh: Sequence[bool]) -> bytes:
-        """An AppliedCommandBatch of ``steps`` (``command_stamp`` None: the hold command) and
-        whether each command answered the state of its step."""
+    def encode_applied(self, stamp: int, steps: Sequence[Applied]) -> bytes:
+        """An AppliedCommandBatch of ``steps`` (``command_stamp`` None: the hold command), the
+        newest at ``stamp``."""
         return self.applied.encode(stamp, [
             {'header.stamp': step.stamp, 'command_stamp': step.command_stamp or 0,
-             'hold': step.command_stamp is None, 'fresh': is_fresh, 'saturated': step.saturated}
-            for step, is_fresh in zip(steps, fresh)])
+             'hold': step.command_stamp is None, 'fresh': step.fresh, 'saturated': step.saturated,
+             'position': step.q, 'velocity': step.qd, 'position_next': step.q_next,
+             'velocity_next': step.qd_next, 'qdd_desired': step.qdd_desired,
+             'compensation': step.compensation, 'effort': step.effort}
+            for step in steps])
 
     def encode_ground_truth(self, stamp: int, steps: Sequence[Mapping[str, object]]) -> bytes:
         """A GroundTruthBatch of ``steps`` (each: GroundTruth's numeric fields by path)."""
@@ -252,26 +260,41 @@ class Wire:
                              self._vector('LearningSample.target', values['target'], 'effort'))
 
     def read_applied(self, data: bytes) -> List[Applied]:
-        """The steps of an AppliedCommandBatch, in its order.
+        """The validated steps of an AppliedCommandBatch, in its order.
 
-        :raises InvalidInput: if the bytes are not an AppliedCommandBatch (``encoding``), or a
-            step applied a command answering a later state than the step's (``out_of_bounds``:
-            a command answers a state measured at or before the step it is applied over).
+        :raises InvalidInput: if the bytes are not an AppliedCommandBatch (``encoding``), on other
+            joints, an array of another length, values that are not finite or beyond their
+            bounds, or a step that applied a command answering a later state than the step's
+            (``out_of_bounds``: a command answers a state measured at or before its step).
         """
         fast, msg = _read(self.applied, data, 'AppliedCommandBatch')
         if fast is not None:
             elements = fast[1]
         else:
-            elements = [{'header.stamp': stamp_ns(m.header.stamp),
-                         'command_stamp': stamp_ns(m.command_stamp), 'hold': m.hold,
-                         'saturated': m.saturated} for m in msg.steps]
-        for e in elements:
-            if not e['hold'] and e['command_stamp'] > e['header.stamp']:
-                raise InvalidInput('out_of_bounds', f'AppliedCommand at t = '
-                                   f'{e["header.stamp"] * 1e-9:.3f} s applied a command answering '
-                                   f't = {e["command_stamp"] * 1e-9:.3f} s, a later state')
-        return [Applied(e['header.stamp'], None if e['hold'] else e['command_stamp'],
-                        bool(e['saturated'])) for e in elements]
+            elements = []
+            for m in msg.steps:
+                same_names('AppliedCommand.name', m.name, self.names)
+                elements.append({'header.stamp': stamp_ns(m.header.stamp),
+                                 'command_stamp': stamp_ns(m.command_stamp), 'hold': m.hold,
+                                 'saturated': m.saturated,
+                                 **{field: getattr(m, field) for field in APPLIED_ARRAYS}})
+        return [self._applied(e) for e in elements]
+
+    def _applied(self, e: Dict[str, object]) -> Applied:
+        stamp, command_stamp = e['header.stamp'], None if e['hold'] else e['command_stamp']
+        if command_stamp is not None and command_stamp > stamp:
+            raise InvalidInput('out_of_bounds', f'AppliedCommand at t = {stamp * 1e-9:.3f} s '
+                               f'applied a command answering t = {command_stamp * 1e-9:.3f} s, '
+                               'a later state')
+        return Applied(
+            stamp, command_stamp, bool(e['saturated']),
+            self._positions('AppliedCommand.position', e['position'], self.n),
+            self._vector('AppliedCommand.velocity', e['velocity'], 'velocity'),
+            self._positions('AppliedCommand.position_next', e['position_next'], self.n),
+            self._vector('AppliedCommand.velocity_next', e['velocity_next'], 'velocity'),
+            self._vector('AppliedCommand.qdd_desired', e['qdd_desired'], 'acceleration'),
+            self._vector('AppliedCommand.compensation', e['compensation'], 'effort'),
+            self._vector('AppliedCommand.effort', e['effort'], 'effort'))
 
     def encode_model(self, stamp: int, version: int, valid_from: int, valid_for: int,
                      samples_absorbed: int, model: gp.PosteriorMean,

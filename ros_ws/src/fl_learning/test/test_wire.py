@@ -1,5 +1,6 @@
 """Fixed-layout CDR codecs and the validated readers the nodes use (fl_learning.fixed_layout, .wire)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -163,10 +164,24 @@ def test_a_batch_of_any_length_is_read_and_a_bad_sample_in_it_is_refused_alone()
     assert error.value.kind == 'encoding'
 
 
+def applied(stamp: int, command_stamp, saturated: bool = False, seed: int = 0) -> Applied:
+    rng = np.random.default_rng(seed)
+    return Applied(stamp, command_stamp, saturated, *rng.uniform(-0.5, 0.5, (7, 7)))
+
+
+def same_steps(got, expected) -> bool:
+    return len(got) == len(expected) and all(
+        all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
+        for a, b in zip(got, expected))
+
+
 def test_applied_steps_round_trip():
     wire = Wire(JOINTS)
-    steps = [Applied(0, 0, False), Applied(1_000_000, None, False), Applied(2_000_000, 1_000_000, True)]
-    assert wire.read_applied(wire.encode_applied(2_000_000, steps, [True, False, False])) == steps
+    steps = [applied(0, 0), applied(1_000_000, None, seed=1), applied(2_000_000, 1_000_000, True, 2)]
+    got = wire.read_applied(wire.encode_applied(2_000_000, steps))
+    assert same_steps(got, steps)
+    assert [s.fresh for s in got] == [True, False, False]
+    assert [s.stale for s in got] == [False, False, True]
 
 
 def model(points: int = 5, terms: int = 2) -> gp.PosteriorMean:
@@ -287,12 +302,22 @@ def test_a_plan_carries_its_following_rows_and_a_reader_adopts_their_count():
 
 def test_an_applied_command_answering_a_later_state_is_out_of_bounds():
     wire = Wire(JOINTS)
-    later = [Applied(1_000_000, 2_000_000, False)]
     with pytest.raises(InvalidInput, match='a later state') as error:
-        wire.read_applied(wire.encode_applied(1_000_000, later, [False]))
+        wire.read_applied(wire.encode_applied(1_000_000, [applied(1_000_000, 2_000_000)]))
     assert error.value.kind == 'out_of_bounds'
-    held = [Applied(1_000_000, None, False)]   # a held step has no command: nothing to compare
-    assert wire.read_applied(wire.encode_applied(1_000_000, held, [False])) == held
+    held = [applied(1_000_000, None)]   # a held step has no command: nothing to compare
+    assert same_steps(wire.read_applied(wire.encode_applied(1_000_000, held)), held)
+
+
+@pytest.mark.parametrize('field', ['q', 'qd_next', 'qdd_desired', 'effort'])
+def test_an_applied_step_with_an_absurd_value_is_out_of_bounds(field):
+    wire, step = bounded_wire(), applied(0, 0)
+    value = getattr(step, field).copy()
+    value[3] = 1e200
+    absurd = dataclasses.replace(step, **{field: value})
+    with pytest.raises(InvalidInput) as error:
+        wire.read_applied(wire.encode_applied(0, [absurd]))
+    assert error.value.kind == 'out_of_bounds'
 
 
 def test_a_version_with_the_points_sent_before_goes_without_them_and_predicts_the_same():

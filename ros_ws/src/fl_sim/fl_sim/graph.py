@@ -55,17 +55,17 @@ EXECUTABLES = {'recorder': ('fl_sim', 'recorder'), 'controller': ('fl_learning',
 # How the nodes are spread over processes (the recorder only when recording, the learner only
 # with a GP); within a process, in this order (the plant first: it latches the URDF the others
 # wait for).
-# loop (the default): the 1 kHz loop (plant, controller, dataset, reference) and the recorder in
-#   one process, where each step's messages are delivered in-process and recorded inside their
+# loop (the default): the 1 kHz loop (plant, controller, reference) and the recorder in one
+#   process, where each step's messages are delivered in-process and recorded inside their
 #   publishers (bench graph: a publish with a reader in another process costs several times one
-#   without), and beside it the learner and the 200 Hz MPC, each in a process of its own,
-#   taking batches and throttled states: learning never waits in the control path, and a long
-#   update never delays a plan;
+#   without), and beside it learning (the dataset and the learner, taking the plant's batches)
+#   and the 200 Hz MPC (taking throttled states), each in a process of its own: learning never
+#   waits in the control path, and a long update never delays a plan;
 # driver: the same with the plant alone, as a robot's driver runs: state and torque cross
 #   processes every step;
 # separate: one process per node, as with `ros2 run`; single: all in one.
-LOOP = ('plant', 'controller', 'dataset', 'reference', 'recorder')
-BESIDE = ('learner', 'mpc')
+LOOP = ('plant', 'controller', 'reference', 'recorder')
+LEARNING = ('dataset', 'learner')
 
 
 #: SCHED_FIFO priorities in realtime (where the system permits): the MPC's short plans must not
@@ -114,7 +114,7 @@ def process_niceness(group: Sequence[str], mode: str) -> Optional[int]:
 
 def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
     """The CPUs a process of ``group``'s nodes is pinned to (GraphOptions.pin): the loop's nodes
-    share the first, the learner and the MPC the others; None on one CPU.
+    share the first, learning (dataset, learner) and the MPC the others; None on one CPU.
 
     Why: a message that wakes a process lets the kernel run that process on the waking one's
     CPU, and the loop's process then waits for a solve or an update to finish. Measured here
@@ -126,10 +126,10 @@ def process_cpus(group: Sequence[str], cpu_count: int) -> Optional[Set[int]]:
     if cpu_count < 2:
         return None
     return (({0} if set(group) & set(LOOP) else set())
-            | (set(range(1, cpu_count)) if set(group) & set(BESIDE) else set()))
+            | (set(range(1, cpu_count)) if set(group) & {*LEARNING, 'mpc'} else set()))
 LAYOUTS = {
-    'loop': (LOOP, ('learner',), ('mpc',)),
-    'driver': (('plant',), LOOP[1:], ('learner',), ('mpc',)),
+    'loop': (LOOP, LEARNING, ('mpc',)),
+    'driver': (('plant',), LOOP[1:], LEARNING, ('mpc',)),
     'separate': tuple((name,) for name in NODES),
     'single': (NODES,),
 }
@@ -144,9 +144,9 @@ DISCOVERY_WAIT = 2.0 * discovery.ANNOUNCEMENT_PERIOD + 0.2
 # topic -> (publisher nodes, subscriber nodes) the loop cannot start without; the learner's
 # only when it runs.
 WIRING = {
-    topics.JOINT_STATES: (('plant',), ('controller', 'dataset')),
+    topics.JOINT_STATES: (('plant',), ('controller',)),
     topics.JOINT_STATES_THROTTLE: (('plant',), ('mpc', 'reference')),
-    topics.TORQUE_COMMAND: (('controller',), ('plant', 'dataset')),
+    topics.TORQUE_COMMAND: (('controller',), ('plant',)),
     topics.APPLIED_COMMAND: (('plant',), ('dataset',)),
     topics.ACCELERATION_COMMAND: (('mpc',), ('controller',)),
     topics.REFERENCE_PREVIEW: (('reference',), ('mpc',)),

@@ -2,8 +2,9 @@
 
 Publishes ``/joint_states`` (measured q, q̇; effort = torque applied, for logging only) every
 step, the same state every ``throttle_period`` on ``/joint_states_throttle`` (for nodes that
-need fewer, such as the 200 Hz MPC), ``/fl_sim/applied_command`` (which command the drive
-applied over each step) and ``/fl_sim/ground_truth`` (evaluation only) in batches of
+need fewer, such as the 200 Hz MPC), ``/fl_sim/applied_command`` (what the drive did over each
+step: the command it applied, the states it measured at the step's start and end, the torque; the
+dataset learns from these alone) and ``/fl_sim/ground_truth`` (evaluation only) in batches of
 ``batch_period``, ``/clock`` (sim time t_k = k T, every ``clock_period``), latched
 ``/robot_description`` (the *nominal* URDF) and ``/fl_sim/plant_status``; takes
 ``/fl/torque_command``. Message stamps are sim time in both modes; the loop's messages are
@@ -48,7 +49,7 @@ answered state, as before).
 import gc
 import sys
 import time
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 from fl_msgs.msg import AppliedCommandBatch, GroundTruthBatch, PlantStatus, TorqueCommand
@@ -68,7 +69,7 @@ from fl_learning.intra_process import create_publisher, create_subscription
 from fl_learning.transitions import Applied
 from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
-from fl_learning.wire import Wire
+from fl_learning.wire import TorqueReading, Wire
 from fl_sim.description import iiwa7_urdf
 from fl_sim.encoder import EncoderNoise
 from fl_sim.payload import FLANGE_COM, Payload
@@ -161,8 +162,8 @@ class PlantNode(Node):
         self.watchdog = Watchdog(self.command_timeout)
 
         self.rejections = RejectionCounter(self.get_logger().warning)
-        self.commands: dict = {}        # stamp [ns] -> validated τ (lockstep: the answer to t_k)
-        self.latest: Optional[tuple] = None   # realtime: (stamp, τ) of the newest valid command
+        self.commands: Dict[int, TorqueReading] = {}   # by stamp [ns] (lockstep: the answer to t_k)
+        self.latest: Optional[TorqueReading] = None   # realtime: the newest valid command
         self.latest_wall = 0.0
         self.effort = np.zeros(self.nominal.n)   # applied over the step before the current one
         self.state, self.state_stamp = b'', 0   # the last /joint_states sent, its stamp [ns]
@@ -173,7 +174,8 @@ class PlantNode(Node):
         self.status = PlantStatus(mode=self.mode)
         self.status_wall = time.monotonic()
         self.status_steps = 0
-        self.applied: list = []   # (Applied, fresh) of the steps since the last batch
+        self.measured: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}   # by stamp: x not in a batch yet
+        self.applied: list = []   # the steps since the last batch, each waiting for its end state
         self.truth: list = []     # the ground truth of those steps
         self.get_logger().info(
             f'plant ready: {self.nominal.n} joints, {self.mode}, {rate:g} Hz, integrator '
@@ -239,12 +241,11 @@ class PlantNode(Node):
             self.status.commands_rejected += 1
             return
         self.status.commands_received += 1
-        stamp, tau = command.stamp, command.effort
         if self.mode == 'lockstep':
-            self.commands[stamp] = tau
+            self.commands[command.stamp] = command
             self._step_lockstep()
-        elif self.latest is None or stamp > self.latest[0]:
-            self.latest = (stamp, tau)
+        elif self.latest is None or command.stamp > self.latest.stamp:
+            self.latest = command
             self.latest_wall = time.monotonic()
 
     def _on_reset_safety(self, request, response):
@@ -312,8 +313,8 @@ class PlantNode(Node):
         answer to the last state finishes the run."""
         while self.stepping and not self.status.finished:
             stamp = self.plant.k * self.period_ns
-            tau = self.commands.pop(stamp, None)
-            if tau is None:
+            command = self.commands.pop(stamp, None)
+            if command is None:
                 return
             # Commands answering other states (a duplicate, a stray publisher) are never applied.
             self.commands = {s: c for s, c in self.commands.items() if s > stamp}
@@ -321,7 +322,7 @@ class PlantNode(Node):
             if self._done():
                 self._finish()
                 return
-            self._step(tau, stamp, fresh=True)
+            self._step(command.effort, command)
             self.watchdog.waiting(self._missing_command)
 
     def own_schedule(self):
@@ -358,23 +359,21 @@ class PlantNode(Node):
                 self._publish_state(beside=False)
             published = False
             deadline = started + self.command_deadline * period
-            loop.spin_until(lambda: self.latest is not None and self.latest[0] >= stamp,
+            loop.spin_until(lambda: self.latest is not None and self.latest.stamp >= stamp,
                             deadline - time.monotonic())
             why = None if self.plant.braked else self._hold_reason(stamp)   # braked: no torque
+            command = None
             if self.plant.braked:
-                tau, command_stamp, fresh = np.zeros(self.nominal.n), None, False
+                tau = np.zeros(self.nominal.n)
             elif why is not None:
-                q, qd = self.plant.measure()
-                tau = hold_torque(self.nominal, q, qd, self.hold_braking_time)
-                command_stamp, fresh = None, False
+                tau = hold_torque(self.nominal, *self.plant.measure(), self.hold_braking_time)
                 self.status.steps_held += 1
             else:
-                command_stamp, tau = self.latest
-                fresh = command_stamp == stamp
-                self.status.commands_late += not fresh
+                command, tau = self.latest, self.latest.effort
+                self.status.commands_late += command.stamp != stamp
             self._log_hold(why)
             self.status.holding = why is not None
-            self._step(tau, command_stamp, fresh)
+            self._step(tau, command)
             self._publish_beside()   # of x_k, now that its step is applied
             start = schedule.next_start(time.monotonic())
             self.status.deadline_misses += schedule.late   # the next step starts late
@@ -412,13 +411,13 @@ class PlantNode(Node):
             return 'no torque command yet'
         if time.monotonic() - self.latest_wall > self.command_timeout:
             return f'no torque command for {self.command_timeout:g} s'
-        age = stamp - self.latest[0]
+        age = stamp - self.latest.stamp
         if age > self.max_command_age_ns:
             return (f'the newest torque command answers a state {age * 1e-6:.1f} ms old (more '
                     f'than max_command_age, {self.max_command_age_ns * 1e-6:g} ms)')
         return None
 
-    def _step(self, tau: np.ndarray, command_stamp: Optional[int], fresh: bool) -> None:
+    def _step(self, tau: np.ndarray, command: Optional[TorqueReading]) -> None:
         """Apply ``tau`` over the current step; lockstep publishes the next state at once,
         realtime at its tick."""
         braked = self.plant.braked
@@ -437,7 +436,7 @@ class PlantNode(Node):
                                           f'({self.status.steps_saturated} steps so far)')
         self.status.steps += 1
         self.effort = result.tau_applied
-        self._publish_step(result, command_stamp, fresh)
+        self._publish_step(result, command)
         if self.mode == 'lockstep':
             self._publish_state()
         if self.plant.k * self.period_ns % round(self.status_period * 1e9) == 0 and not self._done():
@@ -457,7 +456,8 @@ class PlantNode(Node):
         """x_k on /joint_states (its effort: the torque applied over the step before, zero at
         k = 0), and with ``beside`` what is due beside it (:meth:`_publish_beside`)."""
         self.state_stamp = self.plant.k * self.period_ns
-        self.state = self.wire.encode_state(self.state_stamp, *self.plant.measure(), self.effort)
+        q, qd = self.measured[self.state_stamp] = self.plant.measure()
+        self.state = self.wire.encode_state(self.state_stamp, q, qd, self.effort)
         self.state_pub.publish(self.state)
         if beside:
             self._publish_beside()
@@ -475,10 +475,11 @@ class PlantNode(Node):
         if stamp % self.clock_period_ns == 0:
             self.clock_pub.publish(Clock(clock=time_msg(stamp)))
 
-    def _publish_step(self, result: StepResult, command_stamp: Optional[int], fresh: bool) -> None:
-        """Keep what step k applied and its ground truth for the next batch."""
+    def _publish_step(self, result: StepResult, command: Optional[TorqueReading]) -> None:
+        """Keep what step k applied and its ground truth for the next batch (``command`` None:
+        the hold command, or none on a braked arm)."""
         stamp = result.k * self.period_ns
-        self.applied.append((Applied(stamp, command_stamp, bool(result.saturated.any())), fresh))
+        self.applied.append((stamp, command, bool(result.saturated.any()), result.tau_applied))
         self.truth.append({
             'header.stamp': stamp, 'qdd_mean': result.qdd_mean, 'qdd_start': result.qdd_start,
             'mismatch_torque': result.mismatch_torque, 'position': result.position,
@@ -486,13 +487,25 @@ class PlantNode(Node):
             'friction_torque': result.friction_torque, 'payload_attached': result.payload_attached})
 
     def _publish_batch(self, stamp: int) -> None:
-        """The applied commands and ground truth of the steps since the last batch, the newest
-        at ``stamp``; after the state that ends them, so a transition's parts are all out."""
-        if self.applied:
-            steps, fresh = zip(*self.applied)
-            self.applied_pub.publish(self.wire.encode_applied(stamp, steps, fresh))
+        """The ground truth of the steps since the last batch and what the drive did over those
+        whose end state is measured, the newest at ``stamp``; after the state that ends them, so
+        each transition is whole (a step still waiting for its end goes with the next batch)."""
+        ended = [step for step in self.applied if step[0] + self.period_ns in self.measured]
+        if ended:
+            zeros = np.zeros(self.nominal.n)
+            steps = []
+            for step_stamp, command, saturated, effort in ended:
+                (q, qd), (q_next, qd_next) = (self.measured.pop(step_stamp),
+                                              self.measured[step_stamp + self.period_ns])
+                steps.append(Applied(
+                    step_stamp, None if command is None else command.stamp, saturated, q, qd,
+                    q_next, qd_next, zeros if command is None else command.qdd_desired,
+                    zeros if command is None else command.compensation, effort))
+            self.applied_pub.publish(self.wire.encode_applied(stamp, steps))
+            self.applied = self.applied[len(ended):]
+        if self.truth:
             self.truth_pub.publish(self.wire.encode_ground_truth(stamp, self.truth))
-            self.applied, self.truth = [], []
+            self.truth = []
 
     def _publish_status(self) -> None:
         now = time.monotonic()
