@@ -8,7 +8,8 @@ result once the learner has been offered ``apply_delay`` further samples:
 * ``blocking=True`` (lockstep, the in-process loop): if the worker is not done by then, wait
   for it. The result therefore takes effect at a fixed sample count whatever the machine's
   speed, and a run is reproducible;
-* ``blocking=False`` (realtime): apply as soon as the worker is done, never wait.
+* ``blocking=False`` (realtime): apply as soon as the worker is done, never wait; the learner
+  is told how late that is (:meth:`OnlineLearner.apply_fit`).
 
 Without an executor the fit runs synchronously when due and is held back until the same count,
 so the in-process composition and the node graph change models at the same sample.
@@ -91,5 +92,5 @@ class FitScheduler:
         if self.blocking and learner.counters.received < self._apply_at:
             return False
         outcome, self._outcome = self._outcome, None
-        learner.apply_fit(outcome)
+        learner.apply_fit(outcome, max(0, learner.counters.received - self._apply_at))
         return True

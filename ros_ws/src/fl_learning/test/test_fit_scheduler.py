@@ -104,3 +104,30 @@ def test_a_detected_change_is_fitted_beyond_max_fits():
     learner, scheduler, _ = change_schedule(None, max_fits=1)
     assert learner.counters.changes == 1
     assert scheduler.started == 1 and learner.counters.fits == 2
+
+
+@pytest.mark.parametrize('late, detected', [(0, True), (30, False)])
+def test_a_late_fit_rests_the_change_detector_through_its_catch_up(late, detected):
+    """A fit applied at sample 90 (snapshot at 40) catches up on samples 40-89, among which 60-65
+    jump: a fit on time (due at 90) arms the detector 10 samples after its snapshot and reads the
+    jump as a change; one 30 samples late (due at 60, as a realtime fit whose worker took longer)
+    rests 30 more and does not (in lockstep the fit's model would catch up on 20 samples)."""
+    from fl_learning.gp import solve_fit
+    config = LearnerConfig(sparse=SparseConfig(capacity=20), first_fit_after=40, refit_every=0,
+                           fit_samples=40, window=200, change_ratio=2.0, change_time_constant=5.0,
+                           change_samples=10)
+    learner = OnlineLearner(2, np.ones(6), config)
+    x, y = samples(2)
+    y = y.copy()
+    y[60:66] += 10.0
+    for i in range(40):
+        learner.absorb(x[i], y[i])
+    problem = learner.fit_problem()
+    outcome = solve_fit(problem)
+    for i in range(40, 90):
+        learner.absorb(x[i], y[i])
+    changes = learner.counters.changes
+    learner.apply_fit(outcome, late)
+    for i in range(90, 106):   # the catch-up, three window samples per absorb: 40-87
+        learner.absorb(x[i], y[i])
+    assert (learner.counters.changes > changes) == detected

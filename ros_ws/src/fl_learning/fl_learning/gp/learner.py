@@ -394,12 +394,19 @@ class OnlineLearner:
         return FitProblem(inputs, outputs, self.window.total, initial, config.model,
                           config.sparse, config.exact, config.fit, config.fit_samples)
 
-    def apply_fit(self, outcome: FitOutcome) -> None:
+    def apply_fit(self, outcome: FitOutcome, late: int = 0) -> None:
         """Swap in the rebuilt model (O(1)); the samples that arrived after the snapshot are
         absorbed by the next :meth:`absorb` calls, ``catch_up_per_update`` at a time. With
         ``hand_over`` the current model keeps predicting until the rebuilt one has caught up (at
         once if nothing arrived); no other fit starts before that. A fit that started before a
-        residual change response is dropped (it describes the dynamics before the change)."""
+        residual change response is dropped (it describes the dynamics before the change).
+
+        :param late: samples received after the fit was due to take effect (realtime: its worker
+            took longer, fl_learning.fit_scheduler). The change detector rests as many samples
+            more, so that it is armed as far before the end of the catch-up as after a fit on
+            time: a model fitted on older samples and still catching up has larger residuals
+            than the one it replaced, which is not a change of the dynamics (measured: a fit 6 s
+            late on 2 cores, a change detected during its catch-up and the model rebuilt)."""
         model = outcome.model
         if (model.n_out, model.dim) != (self.n_joints, self.model_dim):
             raise ValueError(f'fitted model is for {model.n_out} outputs on R^{model.dim}, '
@@ -410,7 +417,7 @@ class OnlineLearner:
             base = self._fitting_base
             self._hand_over(model if base is None else ResidualModel(base, model), outcome.through)
             self._change_at = self._fitting_change = None
-            self._armed_at = outcome.through + self.config.change_samples
+            self._armed_at = outcome.through + self.config.change_samples + late
         self._fitting_base = None
         self._next_fit_at = outcome.through + self.config.refit_every if self.config.refit_every else 0
 
