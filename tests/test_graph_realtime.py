@@ -1,24 +1,18 @@
 """The graph on the wall clock (realtime mode): the plant holds rather than apply a stale command,
-and the dataset pairs each transition with the command the plant really applied."""
+and each learning sample is made of the states /joint_states carried and the command the plant
+really applied (the plant's report of the step, fl_msgs/AppliedCommand)."""
 
 import pytest
 
-from fl_mpc.reference import SinusoidalReference
 from fl_sim.bag import read_info
 from fl_sim.graph import GraphOptions, run_graph
 from support.bags import messages, stamp
+from support.tasks import gentle_task
 
 pytestmark = pytest.mark.ros
 
 SECONDS = 2.0
 STEPS = 2000
-
-
-def gentle_task() -> dict:
-    """The reference parameters of the paper's task at a tenth of its amplitudes."""
-    paper = SinusoidalReference.paper_task()
-    return {'task': 'sinusoid', 'initial': paper.initial.tolist(),
-            'amplitude': (0.1 * paper.amplitude).tolist(), 'frequency': paper.frequency.tolist()}
 
 
 def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
@@ -44,12 +38,12 @@ def test_realtime_plant_holds_instead_of_applying_a_stale_command(tmp_path):
 
 @pytest.mark.parametrize('layout', ['separate', 'driver'])
 def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path, layout):
-    # Pairing is the dataset's job, whatever f is: nominal FL (gp none) keeps the controller's
+    # The plant's report is the subject, whatever f is: nominal FL (gp none) keeps the controller's
     # share of the 2 cores small. On 2 loaded cores most commands are late; on the paper's task
     # late commands saturated the drive in up to two thirds of the steps, and a saturated step
     # gives no usable sample (one suite run in four had none). With a tenth of the paper's
     # amplitudes, 5 trial runs had 442 to 781 usable samples checked. The plant applies commands
-    # however late (max_command_age 1 s): here the pairing is the subject, not the hold; and
+    # however late (max_command_age 1 s): here the report is the subject, not the hold; and
     # without the safety monitor, which commands that late can trip (a wrist joint 0.4 % over
     # its velocity limit after 1.1 s, one run in two). Unpinned, at the default policy: the
     # real-time priorities are test_graph_scheduling's subject, and beside another test's graph
@@ -77,6 +71,9 @@ def test_realtime_pairs_each_transition_with_the_command_really_applied(tmp_path
     print(f'{len(checked)} of {len(got["/fl/samples"])} samples checked; unusable: '
           f'{sorted({s.unusable_reason for s in got["/fl/samples"] if not s.usable})}')
     assert checked   # how many depends on the load
+    states = {stamp(j): j for j in got['/joint_states']}
     for sample, command in checked:
         assert list(sample.qdd_desired) == list(command.qdd_desired)
         assert list(sample.compensation) == list(command.compensation)
+        if stamp(sample) in states:   # the state the step started from, as measured
+            assert list(sample.q) == list(states[stamp(sample)].position)

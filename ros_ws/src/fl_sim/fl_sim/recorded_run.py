@@ -32,13 +32,15 @@ STEP_TOPICS = (JOINT_STATES, REFERENCE, TORQUE_COMMAND, GROUND_TRUTH, SAMPLES, A
 
 @dataclass(frozen=True)
 class StepCoverage:
-    """How a 1 kHz topic covers the step grid: ``count`` messages on steps first … last."""
+    """How a 1 kHz topic covers the step grid: ``count`` messages on steps first … last, every
+    ``stride``-th step (1; the samples: every step the learner learns from)."""
 
     count: int
     first_step: Optional[int]
     last_step: Optional[int]
     duplicates: int   # messages beyond the first on a step
-    missing: int      # steps in [first_step, last_step] without a message
+    missing: int      # steps of the stride in [first_step, last_step] without a message
+    stride: int = 1
 
     @property
     def one_per_step(self) -> bool:
@@ -180,13 +182,16 @@ def _columns(topic: str, names: Sequence[str], joints: Sequence[str]) -> np.ndar
     return np.array([list(names).index(joint) for joint in joints])
 
 
-def _coverage(steps: np.ndarray) -> StepCoverage:
+def _coverage(steps: np.ndarray, strided: bool = False) -> StepCoverage:
+    """``strided``: the topic keeps every stride-th step, the stride its smallest spacing."""
     if steps.size == 0:
         return StepCoverage(0, None, None, 0, 0)
-    distinct = np.unique(steps).size
-    first, last = int(steps.min()), int(steps.max())
-    return StepCoverage(int(steps.size), first, last, int(steps.size - distinct),
-                        last - first + 1 - distinct)
+    distinct = np.unique(steps)
+    spacing = np.diff(distinct)
+    stride = int(spacing.min()) if strided and spacing.size else 1
+    first, last = int(distinct[0]), int(distinct[-1])
+    return StepCoverage(int(steps.size), first, last, int(steps.size - distinct.size),
+                        (last - first) // stride + 1 - distinct.size, stride)
 
 
 def _series(rows: Sequence[TimedMessage], fields: Sequence[str]) -> Dict[str, np.ndarray]:
@@ -310,7 +315,7 @@ def load_run(path: PathLike) -> Run:
         plant=_series(topics[PLANT_STATUS], _PLANT_SERIES),
         final_status={topic: _final(topics[topic], fields)
                       for topic, fields in _FINAL_FIELDS.items()},
-        coverage={topic: _coverage(k) for topic, k in steps.items()},
+        coverage={topic: _coverage(k, topic == SAMPLES) for topic, k in steps.items()},
         message_counts=dict(info.message_counts),
         recorder_drops=None if statistics is None
         else {topic: stats.dropped for topic, stats in statistics.items()},

@@ -284,7 +284,8 @@ def test_timing_counts_and_coverage(metrics):
     assert timing['messages']['/fl/reference'] == STEPS
     topics = timing['step_topics']
     assert topics['/fl/reference'] == {'count': STEPS, 'first_step': 0, 'last_step': STEPS,
-                                       'duplicates': 0, 'missing': 1, 'one_per_step': False}
+                                       'duplicates': 0, 'missing': 1, 'stride': 1,
+                                       'one_per_step': False}
     assert topics['/joint_states']['one_per_step'] and topics['/fl/samples']['one_per_step']
     assert topics['/fl_sim/applied_command']['count'] == 0
     assert not timing['all_one_per_step']
@@ -352,3 +353,12 @@ def test_unreadable_bags_and_bad_requests_exit_2(tmp_path, capsys):
     assert main([str(bag), '--last', '-1']) == 2
     assert 'positive' in capsys.readouterr().err
     assert not (tmp_path / 'run_analysis').exists()
+
+
+def test_the_samples_cover_every_step_the_learner_learns_from():
+    """The dataset makes the samples of every stride-th step only: their grid is that stride's."""
+    from fl_sim.recorded_run import _coverage
+    every_fourth = _coverage(np.array([0, 4, 8, 12]), strided=True)
+    assert (every_fourth.stride, every_fourth.missing, every_fourth.one_per_step) == (4, 0, True)
+    gap = _coverage(np.array([0, 4, 12, 12]), strided=True)
+    assert (gap.missing, gap.duplicates, gap.one_per_step) == (1, 1, False)

@@ -1,0 +1,63 @@
+"""Faults with real processes: a controller killed mid-run in realtime leaves the arm on the
+plant's safe hold, and a controller started in its place takes control again."""
+
+import signal
+
+import pytest
+from fl_msgs.msg import PlantStatus
+
+from fl_learning import qos, topics
+from fl_sim.graph import GraphOptions, node_parameters, write_params_file
+from fl_sim.processes import NodeProcess
+from support import spin_until
+from support.tasks import gentle_task
+
+pytestmark = pytest.mark.ros
+
+
+def test_a_controller_killed_in_realtime_is_held_for_and_a_new_one_takes_over(processes, ros_node,
+                                                                              tmp_path):
+    """One process per node, nominal FL, a run without end: the controller is killed with
+    SIGKILL after 1 s of stepping; within max_command_age (10 ms) the plant applies the safe hold
+    command, says so and counts the held steps; a new controller started with the same
+    parameters answers the states again and the plant says the commands resumed."""
+    options = GraphOptions(duration=0.0, mode='realtime', gp='none', progress=False,
+                           parameters={'reference': gentle_task(), 'plant': {'autostart': True}})
+    params = write_params_file(tmp_path / 'params.yaml', node_parameters(options))
+    arguments = ['--ros-args', '--params-file', str(params)]
+    status = []
+    ros_node.create_subscription(PlantStatus, topics.PLANT_STATUS, status.append, qos.STATUS)
+    for package, executable in (('fl_mpc', 'mpc'), ('fl_mpc', 'reference')):
+        processes(package, executable, arguments)
+    controller = processes('fl_learning', 'controller', arguments)
+    plant = processes('fl_sim', 'plant', arguments)
+    assert plant.wait_for_log('stepping (realtime)', 60.0), plant.log()
+
+    def stepped(seconds: float):
+        return lambda: status and status[-1].steps >= seconds * 1000
+    assert spin_until(ros_node, stepped(1.0), 30.0), plant.log()
+    before = status[-1]
+    assert before.steps_held == 0 and not before.safety_stop, plant.log()
+
+    controller.popen.send_signal(signal.SIGKILL)
+    controller.popen.wait(10.0)
+    killed_at = status[-1].steps
+    assert spin_until(ros_node, lambda: status[-1].holding and status[-1].steps_held > 100, 30.0), \
+        plant.log()
+    assert 'applying the safe hold command' in plant.log()
+    assert status[-1].steps_held <= status[-1].steps - killed_at + 20   # held since the kill
+
+    replacement = NodeProcess('fl_learning', 'controller', tmp_path / 'controller-2.log',
+                              arguments).start()
+    try:
+        assert spin_until(ros_node, lambda: not status[-1].holding, 60.0), plant.log()
+        held = status[-1].steps_held
+        steps = status[-1].steps
+        assert spin_until(ros_node, lambda: status[-1].steps >= steps + 1000, 30.0), plant.log()
+        after = status[-1]
+        assert after.steps_held <= held + 10 and not after.holding and not after.safety_stop, \
+            plant.log()
+        assert 'torque commands resumed' in plant.log()
+        assert plant.alive(), plant.log()
+    finally:
+        replacement.stop(timeout=5.0)
