@@ -58,7 +58,7 @@ import pinocchio as pin
 from fl_learning.robot_model import RobotModel
 from fl_learning.validation import finite_vector
 from fl_sim.chain_dynamics import SerialChain, UnsupportedModel, rnea, workspace
-from fl_sim.encoder import Encoder, EncoderNoise
+from fl_sim.encoder import Encoder, EncoderNoise, PositionEncoder
 from fl_sim.friction import FrictionParameters, friction_torque
 from fl_sim.integrators import CHAIN_ROWS, INTEGRATORS, rk4_chain, zoh_exact_chain
 from fl_sim.payload import Payload, with_payload
@@ -84,6 +84,8 @@ class PlantConfig:
     :param friction_enabled: False simulates the arm without friction.
     :param payload: payload at the tip frame, or None.
     :param encoder_noise: noise of the measured state, or None for exact readings.
+    :param position_encoder: measure positions only, quantised, and estimate the velocities
+        from them as a driver does (fl_sim.encoder); None: q̇ is measured.
     :param initial_q: q(0) [rad]; None → midpoint of the position limits.
     :param initial_qd: q̇(0) [rad/s]; None → zeros.
     """
@@ -97,6 +99,7 @@ class PlantConfig:
     friction_enabled: bool = True
     payload: Payload | None = None
     encoder_noise: EncoderNoise | None = None
+    position_encoder: PositionEncoder | None = None
     initial_q: np.ndarray | None = None
     initial_qd: np.ndarray | None = None
 
@@ -175,7 +178,8 @@ class Plant:
         self._chains = _compiled_chains(nominal, self.true_model, self.loaded_model)
         if self._chains is not None:
             self._check_compiled()
-        self._encoder = Encoder(config.encoder_noise, np.random.default_rng(encoder_seed))
+        self._encoder = Encoder(config.encoder_noise, np.random.default_rng(encoder_seed),
+                                config.position_encoder, config.period)
         self._reading = self._encoder.read(self.q, self.qd)
 
     @property
@@ -239,7 +243,7 @@ class Plant:
         commands, until :meth:`release`."""
         self.braked = True
         self.qd = np.zeros(self.nominal.n)
-        self._reading = self._encoder.read(self.q, self.qd)
+        self._reading = self._encoder.read(self.q, self.qd, advanced=False)
 
     def release(self) -> None:
         """Release the brakes: the next steps apply their commands again."""

@@ -71,7 +71,7 @@ from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import TorqueReading, Wire
 from fl_sim.description import iiwa7_urdf
-from fl_sim.encoder import EncoderNoise
+from fl_sim.encoder import EncoderNoise, PositionEncoder
 from fl_sim.payload import FLANGE_COM, Payload
 from fl_sim.plant import RK4_SUBSTEPS, Plant, PlantConfig, StepResult
 from fl_sim.safe_hold import hold_torque
@@ -182,7 +182,7 @@ class PlantNode(Node):
             f'{config.integrator} (≥{config.substeps} sub-steps), deviation {config.deviation:g}, '
             f'seed {config.seed}, friction {"on" if config.friction_enabled else "off"}, payload '
             f'{"none" if config.payload is None else f"{config.payload.mass:g} kg at {config.payload.attach_time:g} s"}, '
-            f'encoder noise {config.encoder_noise}')
+            f'encoder noise {config.encoder_noise}, position-only {config.position_encoder}')
 
     def _safety_monitor(self, period: float) -> Optional[SafetyMonitor]:
         enabled = declare(self, 'safety_monitor', True, 'brake the arm on a joint at its '
@@ -212,6 +212,11 @@ class PlantNode(Node):
                                'attached [s]', (0.0, 1e6))
         noise_q = declare(self, 'encoder_noise_position', 0.0, 'σ of measured q [rad]', (0.0, 1.0))
         noise_qd = declare(self, 'encoder_noise_velocity', 0.0, 'σ of measured q̇ [rad/s]', (0.0, 10.0))
+        resolution = declare(self, 'encoder_resolution', 0.0, 'position-only measurement: the '
+                             'encoder resolution [rad per count], q̇ estimated from the positions '
+                             '(0: q̇ measured)', (0.0, 0.1))
+        velocity_filter = declare(self, 'velocity_filter', 0.0, "position-only measurement: the "
+                                  "driver's velocity filter time constant [s] (0: none)", (0.0, 1.0))
         initial_q = declare(self, 'initial_position', [], 'q(0) [rad] (empty: plant default)',
                             array_type=float)
         initial_qd = declare(self, 'initial_velocity', [], 'q̇(0) [rad/s] (empty: zeros)',
@@ -224,6 +229,8 @@ class PlantNode(Node):
                 deviation=deviation, friction_enabled=friction,
                 payload=(Payload(payload_mass, np.array(payload_com), payload_time)
                          if payload_mass > 0.0 else None),
+                position_encoder=(PositionEncoder(resolution, velocity_filter) if resolution > 0.0
+                                  else None),
                 encoder_noise=(EncoderNoise(noise_q, noise_qd) if noise_q > 0.0 or noise_qd > 0.0
                                else None),
                 initial_q=np.array(initial_q) if initial_q else None,

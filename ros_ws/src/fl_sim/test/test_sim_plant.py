@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fl_sim.encoder import EncoderNoise
+from fl_sim.encoder import EncoderNoise, PositionEncoder
 from fl_sim.friction import friction_torque
 from fl_sim.payload import Payload, with_payload
 from fl_sim.plant import Plant, PlantConfig
@@ -68,6 +68,31 @@ def test_encoder_is_exact_by_default_and_seeded_noisy_on_request(iiwa):
     # The noise stream is independent of the perturbation stream: same true model either way.
     np.testing.assert_array_equal(first.true_model.mass_matrix(Q0),
                                   Plant(iiwa, PlantConfig()).true_model.mass_matrix(Q0))
+
+
+@pytest.mark.parametrize('velocity_filter', [0.0, 0.005])
+def test_a_position_only_arm_measures_quantised_positions_and_estimates_velocities(
+        iiwa, velocity_filter):
+    """Quantised to the encoder's counts (within half a count of the truth), and the velocity the
+    driver's estimate from them: the difference of the last two readings, through the filter."""
+    resolution, period = 2 * np.pi / 2**16, 1e-3
+    plant = Plant(iiwa, PlantConfig(initial_q=Q0, initial_qd=QD0, friction_enabled=False,
+                                    position_encoder=PositionEncoder(resolution, velocity_filter)))
+    q, qd = plant.measure()
+    np.testing.assert_array_equal(qd, QD0)   # the first reading: a settled estimate
+    gain = period / (velocity_filter + period)
+    for _ in range(50):
+        plant.step(np.zeros(7))
+        q_next, qd_next = plant.measure()
+        counts = q_next / resolution
+        np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+        assert np.abs(q_next - plant.q).max() <= resolution / 2 + 1e-12
+        np.testing.assert_allclose(qd_next, qd + gain * ((q_next - q) / period - qd),
+                                   rtol=1e-12, atol=1e-12)
+        q, qd = q_next, qd_next
+    assert np.abs(qd - plant.qd).max() < 0.2   # it follows q̇ (a count per step: 0.1 rad/s)
+    plant.brake()
+    np.testing.assert_array_equal(plant.measure()[1], np.zeros(7))   # braked: at rest
 
 
 def test_payload_is_a_point_mass_at_the_flange(iiwa):
