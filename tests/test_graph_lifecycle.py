@@ -43,13 +43,13 @@ def test_a_node_killed_mid_run_is_named_and_the_bag_stays_readable(tmp_path):
     bag = tmp_path / 'killed.mcap'
     with graph_process(tmp_path, 'run', '--duration', '60', '--record', str(bag),
                        until='sim ') as (graph, output):
-        learner = [pid for pid in child_pids(graph.pid)
-                   if 'fl_learning/learner' in Path(f'/proc/{pid}/cmdline').read_text()]
-        assert len(learner) == 1, output.read_text()
-        os.kill(learner[0], signal.SIGKILL)
+        learning = [pid for pid in child_pids(graph.pid)   # the dataset and learner's process
+                    if 'learner' in Path(f'/proc/{pid}/cmdline').read_text().split('\0')]
+        assert len(learning) == 1, output.read_text()
+        os.kill(learning[0], signal.SIGKILL)
         code = graph.wait(60)
     text = output.read_text()
-    assert code != 0 and 'FAILED: learner died' in text, text
+    assert code != 0 and 'FAILED: dataset+learner died' in text, text
     info = read_info(bag)
     assert info.finished and info.message_counts['/joint_states'] > 100
 
