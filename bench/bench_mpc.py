@@ -165,7 +165,9 @@ class StackedMpc:
                            col(lim.qd_max), full(inf), full(inf)])
         return linear, lower, upper
 
-    def solve(self, q0, qd0, qdd_prev, q_ref, qd_ref=None) -> MpcSolution:
+    def solve(self, q0, qd0, qdd_prev, q_ref, qd_ref=None, deadline_ns=None) -> MpcSolution:
+        """As Mpc.solve; one OSQP problem for every joint has no per-joint chunks to stop
+        between, so ``deadline_ns`` is not applied (the benchmark plans without one)."""
         start = time.perf_counter_ns()
         if self.sparse_si:
             q, lower, upper = self._sparse_si_vectors(q0, qd0, qdd_prev, q_ref, qd_ref)
