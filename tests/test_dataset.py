@@ -124,6 +124,20 @@ def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node
                                    rtol=1e-9, atol=1e-9)
 
 
+def test_steps_whose_report_never_came_are_counted(processes, ros_node, tmp_path):
+    """Steps 0, 1 and then 4: the reports of steps 2 and 3 were lost on the way."""
+    process, feed = start_dataset(processes, ros_node, tmp_path, 5, window=1)
+    for k in (0, 1, 4):
+        feed.applied(k)
+    missing = 'missing steps (no report of what the drive did)'
+
+    def counted() -> bool:
+        last = feed.status[-1] if feed.status else None
+        return last is not None and dict(zip(last.drop_reasons, last.drop_counts)).get(missing) == 2
+    assert spin_until(ros_node, counted, 10.0), process.log()
+    assert [stamp_of(s) for s in feed.samples] == [0, PERIOD_NS, 4 * PERIOD_NS]
+
+
 def test_a_stop_requested_while_the_last_batch_waits_still_publishes_its_sample(processes, ros_node,
                                                                                 tmp_path):
     """The node is paused, the last batch sent, SIGINT queued, the node resumed: the signal and

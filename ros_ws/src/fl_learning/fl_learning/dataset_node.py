@@ -15,12 +15,13 @@ the samples ending at a step e ≡ 0 (mod ``stride``), from the transitions of t
 others' transitions are counted but not computed. Each of those samples is published, usable or
 not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
 without guessing; ``stride`` must divide the learner's (fl_graph gives both the same). Unusable
-transitions are counted by reason and reported on ``/fl/dataset_status``.
+transitions, and steps whose report never came, are counted by reason and reported on
+``/fl/dataset_status``.
 """
 
 import sys
 import time
-from typing import List
+from typing import List, Optional
 
 from collections import Counter
 
@@ -45,6 +46,10 @@ from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
 
 
+#: Drop reason of the steps whose report never came (a batch lost on the way).
+MISSING = 'missing steps (no report of what the drive did)'
+
+
 class DatasetNode(Node):
 
     def __init__(self) -> None:
@@ -65,6 +70,7 @@ class DatasetNode(Node):
         self.period = self.period_ns * 1e-9
         self.window = SampleWindow(window, window)   # the steps come in order
         self.unusable: Counter = Counter()   # unusable transitions by reason
+        self.last_step: Optional[int] = None   # index of the newest step reported
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.status = DatasetStatus()
         self.next_status = 0   # [ns] the stamp of the next status report
@@ -96,6 +102,9 @@ class DatasetNode(Node):
         for step in steps:
             self.status.transitions += 1
             index = step.stamp // self.period_ns
+            if self.last_step is not None and index > self.last_step + 1:
+                self.unusable[MISSING] += index - self.last_step - 1   # a report lost
+            self.last_step = index if self.last_step is None else max(self.last_step, index)
             if not in_sampled_window(index, self.stride, self.window.steps):
                 continue
             reason = step.unusable_reason

@@ -174,12 +174,12 @@ def _against_ceilings(metrics: dict) -> str:
 
 
 def dropped(metrics: dict) -> int:
-    """Messages lost: by the recorder, and parts the dataset could not pair (unusable samples,
-    e.g. saturated steps, are published and counted apart)."""
+    """Messages lost: by the recorder, and the steps whose report never reached the dataset
+    (unusable samples, e.g. saturated steps, are published and counted apart)."""
     timing = metrics['timing']
     dataset = (timing['dataset'] or {}).get('drops', {})
     return (timing['recorder']['drops_total'] or 0) + sum(
-        count for reason, count in dataset.items() if reason.startswith('unpaired'))
+        count for reason, count in dataset.items() if reason.startswith('missing'))
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:

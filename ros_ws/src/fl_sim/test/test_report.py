@@ -95,10 +95,11 @@ def test_the_wall_time_is_the_scenarios_own_with_what_they_measured_around_the_g
     assert scenarios_wall(results) == 85.0
 
 
-def test_unusable_samples_are_not_drops_but_unpaired_parts_and_recorder_losses_are():
+def test_unusable_samples_are_not_drops_but_missing_steps_and_recorder_losses_are():
     clean = metrics([1, 1, 1], dataset={'torque saturated over the step': 42})
     assert by_name({'gp': clean})['late or dropped messages'].met
-    lossy = metrics([1, 1, 1], recorder_drops=2, dataset={'unpaired state': 3})
+    lossy = metrics([1, 1, 1], recorder_drops=2,
+                    dataset={'missing steps (no report of what the drive did)': 3})
     assert by_name({'gp': lossy})['late or dropped messages'].measured == '0 late, 5 dropped'
 
 
