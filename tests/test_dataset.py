@@ -63,7 +63,7 @@ def start_dataset(processes, ros_node, tmp_path, steps: int, window: int, stride
     parameters = tmp_path / 'dataset.yaml'
     parameters.write_text(yaml.safe_dump({'dataset': {'ros__parameters': {
         'robot_description': iiwa7_urdf(), 'sample_window': window, 'status_period': 0.001,
-        'stride': stride}}}))
+        'learn_stride': stride}}}))
     process = processes('fl_learning', 'dataset', ['--ros-args', '--params-file', str(parameters)])
     publisher = ros_node.create_publisher(AppliedCommandBatch, topics.APPLIED_COMMAND, qos.LOOP)
     rng = np.random.default_rng(0)

@@ -10,11 +10,11 @@ paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1
 completes go out together, in one LearningSampleBatch. No per-step message reaches the node, so
 it runs beside the 1 kHz loop (with the learner, fl_graph's default layout), not in its process.
 
-The learner learns from every ``stride``-th sample (fl_learning.learning), so only those are made:
-the samples ending at a step e ≡ 0 (mod ``stride``), from the transitions of their windows; the
+The learner learns from every ``learn_stride``-th sample (fl_learning.learning), so only those are
+made: the samples ending at a step e ≡ 0 (mod ``learn_stride``), from the transitions of their windows; the
 others' transitions are counted but not computed. Each of those samples is published, usable or
 not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
-without guessing; ``stride`` must divide the learner's (fl_graph gives both the same). Unusable
+without guessing; its ``learn_stride`` must divide the learner's (fl_graph gives both the same). Unusable
 transitions, and steps whose report never came, are counted by reason and reported on
 ``/fl/dataset_status``.
 """
@@ -58,9 +58,9 @@ class DatasetNode(Node):
                        (10.0, 10000.0))
         window = declare(self, 'sample_window', LearningSettings().sample_window, 'transitions '
                          'averaged into one sample (1: two consecutive states, the paper)', (1, 100))
-        self.stride = declare(self, 'stride', LearningSettings().stride, 'make the samples ending '
-                              'at every stride-th step only (a divisor of the learner\'s stride)',
-                              (1, 1000))
+        self.stride = declare(self, 'learn_stride', LearningSettings().stride, 'make the samples '
+                              'ending at every n-th step only, those the learner learns from (a '
+                              "divisor of the learner's learn_stride)", (1, 1000))
         self.status_period_ns = round(1e9 * declare(self, 'status_period', 0.1,
                                                     'DatasetStatus period [sim s]', (0.001, 10.0)))
         self.model: RobotModel = nominal_model(self)

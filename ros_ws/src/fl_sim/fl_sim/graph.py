@@ -226,9 +226,9 @@ def node_parameters(options: GraphOptions) -> Dict[str, Dict[str, object]]:
         parameters['recorder'] = {'output': str(options.record), 'topics': list(topics.GRAPH_TOPICS)}
     for node, values in options.parameters.items():
         parameters.setdefault(node, {}).update(values)
-    stride = parameters.get('learner', {}).get('stride')
+    stride = parameters.get('learner', {}).get('learn_stride')
     if stride is not None:   # the dataset makes the samples the learner learns from
-        parameters['dataset'].setdefault('stride', stride)
+        parameters['dataset'].setdefault('learn_stride', stride)
     return parameters
 
 
