@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from fl_msgs.msg import AppliedCommand, AppliedCommandBatch, DatasetStatus, LearningSample, LearningSampleBatch
+from fl_msgs.msg import (AppliedCommand, AppliedCommandBatch, DatasetStatus, LearningSample,
+                         LearningSampleBatch)
 from std_msgs.msg import Header
 
 from fl_learning import qos, topics
@@ -93,7 +94,8 @@ def test_the_dataset_averages_its_window_and_refuses_a_step_sent_twice(processes
 
     assert process.alive(), process.log()
     assert len(samples) == steps + 1                  # nothing published for the duplicate
-    assert [stamp_of(s) for s in samples] == [(k - WINDOW + 1) * PERIOD_NS for k in range(steps + 1)]
+    assert [stamp_of(s) for s in samples] == [(k - WINDOW + 1) * PERIOD_NS
+                                              for k in range(steps + 1)]
     assert [s.usable for s in samples] == [False] * (WINDOW - 1) + [True] * (steps - WINDOW + 2)
     for k, sample in enumerate(samples[WINDOW - 1:], start=WINDOW - 1):
         window = slice(k - WINDOW + 1, k + 1)
@@ -107,7 +109,8 @@ def test_the_dataset_averages_its_window_and_refuses_a_step_sent_twice(processes
 
 
 @pytest.mark.parametrize('stride', [1, 4])
-def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node, tmp_path, stride):
+def test_a_batch_of_applied_steps_gives_one_batch_of_samples(processes, ros_node, tmp_path,
+                                                             stride):
     """As the plant sends them: ten steps in one message; the samples the learner learns from
     (every stride-th: all ten, or those ending at steps 0, 4 and 8) go out in one batch, in step
     order, each eq. 12's."""
@@ -133,13 +136,14 @@ def test_steps_whose_report_never_came_are_counted(processes, ros_node, tmp_path
 
     def counted() -> bool:
         last = feed.status[-1] if feed.status else None
-        return last is not None and dict(zip(last.drop_reasons, last.drop_counts)).get(missing) == 2
+        counts = {} if last is None else dict(zip(last.drop_reasons, last.drop_counts))
+        return counts.get(missing) == 2
     assert spin_until(ros_node, counted, 10.0), process.log()
     assert [stamp_of(s) for s in feed.samples] == [0, PERIOD_NS, 4 * PERIOD_NS]
 
 
-def test_a_stop_requested_while_the_last_batch_waits_still_publishes_its_sample(processes, ros_node,
-                                                                                tmp_path):
+def test_a_stop_requested_while_the_last_batch_waits_still_publishes_its_sample(
+        processes, ros_node, tmp_path):
     """The node is paused, the last batch sent, SIGINT queued, the node resumed: the signal and
     the batch are pending together, and the sample still goes out (rclpy's own SIGINT handler
     shut the context down first and lost it)."""

@@ -123,8 +123,9 @@ def test_samples_flow_and_the_gp_grows_fits_and_compensates(runs):
     # the versions whose points are unchanged go without them, and every one resolves in order
     assert sum(t.points_version < v.version for v in versions for t in v.terms) > len(versions) / 2
     wire, receiver = Wire(JOINTS), PointsReceiver()
-    assert [wire.read_model(data, receiver).version
-            for data in raw(runs['separate'].bag, '/fl/mismatch_model')] == list(range(len(versions)))
+    read = [wire.read_model(data, receiver).version
+            for data in raw(runs['separate'].bag, '/fl/mismatch_model')]
+    assert read == list(range(len(versions)))
 
 
 def test_same_seed_gives_the_same_joint_states_bit_for_bit_in_any_layout(runs):

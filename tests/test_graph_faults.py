@@ -46,8 +46,8 @@ def test_a_controller_killed_in_realtime_is_held_for_and_a_new_one_takes_over(pr
     controller.popen.send_signal(signal.SIGKILL)
     controller.popen.wait(10.0)
     killed_at = status[-1].steps
-    assert spin_until(ros_node, lambda: status[-1].holding and status[-1].steps_held > 100, 30.0), \
-        plant.log()
+    assert spin_until(ros_node, lambda: status[-1].holding and status[-1].steps_held > 100,
+                      30.0), plant.log()
     assert 'applying the safe hold command' in plant.log()
     assert status[-1].steps_held <= status[-1].steps - killed_at + 20   # held since the kill
 

@@ -1,29 +1,29 @@
 """dataset: learning samples (eq. 12) from consecutive states, without any torque measurement.
 
-Takes what the drive did over each step (``/fl_sim/applied_command``, in the plant's batches): the
-states x_k, x_{k+1} it measured and the command it applied between them (its q̈_d and f, which in
-realtime may answer an older state; fl_learning.transitions). From each transition it
+Takes what the drive did over each step (``/fl_sim/applied_command``, in the plant's batches):
+the states x_k, x_{k+1} it measured and the command it applied between them (its q̈_d and f,
+which in realtime may answer an older state; fl_learning.transitions). From each transition it
 reconstructs q̈_g,k with the controllability Gramian (fl_learning.gramian), forms
-Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at step k:
-the mean over the last ``sample_window`` N transitions (fl_learning.sample_window; N = 1: the
-paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1}]. The samples a batch
-completes go out together, in one LearningSampleBatch. No per-step message reaches the node, so
-it runs beside the 1 kHz loop (with the learner, fl_graph's default layout), not in its process.
+Y_k = M̂(q_k)(q̈_d,k − q̈_g,k) + f_k and publishes on ``/fl/samples`` the sample ending at
+step k: the mean over the last ``sample_window`` N transitions (fl_learning.sample_window;
+N = 1: the paper's X = (q_k, q̇_k, q̈_g,k)), stamped with its window [t_{k−N+1}, t_{k+1}]. The
+samples a batch completes go out together, in one LearningSampleBatch. No per-step message
+reaches the node, so it runs beside the 1 kHz loop (with the learner, fl_graph's default
+layout), not in its process.
 
-The learner learns from every ``learn_stride``-th sample (fl_learning.learning), so only those are
-made: the samples ending at a step e ≡ 0 (mod ``learn_stride``), from the transitions of their windows; the
-others' transitions are counted but not computed. Each of those samples is published, usable or
-not (a saturated step, a hold command), so that the learner in lockstep can wait for sample k
-without guessing; its ``learn_stride`` must divide the learner's (fl_graph gives both the same). Unusable
-transitions, and steps whose report never came, are counted by reason and reported on
-``/fl/dataset_status``.
+The learner learns from every ``learn_stride``-th sample (fl_learning.learning), so only those
+are made: the samples ending at a step e ≡ 0 (mod ``learn_stride``), from the transitions of
+their windows; the others' transitions are counted but not computed. Each of those samples is
+published, usable or not (a saturated step, a hold command), so that the learner in lockstep can
+wait for sample k without guessing; its ``learn_stride`` must divide the learner's (fl_graph
+gives both the same). Unusable transitions, and steps whose report never came, are counted by
+reason and reported on ``/fl/dataset_status``.
 """
 
 import sys
 import time
-from typing import List, Optional
-
 from collections import Counter
+from typing import List, Optional
 
 from fl_msgs.msg import AppliedCommandBatch, DatasetStatus, LearningSampleBatch
 from rclpy.node import Node

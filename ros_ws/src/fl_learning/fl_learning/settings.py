@@ -58,7 +58,7 @@ class LearningSettings:
     novelty_threshold: float = 1e-3  # the sparse GP adds x when max_j γ_j / σ_f,j² exceeds it
     model_period: float = 0.01       # between model versions P [s]
     model_delay: float = 0.01        # from a version's last sample to its first use D [s]
-    stride: int = 4                  # learn from every stride-th sample (the dataset makes only those)
+    stride: int = 4                  # learn from every stride-th sample (the dataset makes those)
     rate: float = 1000.0             # plant steps per sim second [Hz]
     first_fit_at: float = 2.0        # learning before the first hyperparameter fit [s] (0: never)
     refit_every: float = 5.0         # learning between fits [s] (0: no refits)

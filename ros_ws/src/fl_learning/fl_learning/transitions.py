@@ -1,4 +1,4 @@
-"""One step of the arm as its drive reports it: the transition a learning sample is made of (no ROS).
+"""One step of the arm as its drive reports it: what a learning sample is made of (no ROS).
 
 A learning sample (eq. 12) needs, for the step [t_k, t_{k+1}): the measured states x_k and x_{k+1},
 and the q̈_d,k and f_k of the command the drive really applied over that step, which in realtime

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from fl_learning.robot_model import RobotModel
-from fl_learning.sample_window import BEFORE_FIRST, SampleWindow, in_sampled_window, transition_values
+from fl_learning.sample_window import (BEFORE_FIRST, SampleWindow, in_sampled_window,
+                                       transition_values)
 
 PERIOD = 1e-3
 

@@ -177,7 +177,8 @@ def same_steps(got, expected) -> bool:
 
 def test_applied_steps_round_trip():
     wire = Wire(JOINTS)
-    steps = [applied(0, 0), applied(1_000_000, None, seed=1), applied(2_000_000, 1_000_000, True, 2)]
+    steps = [applied(0, 0), applied(1_000_000, None, seed=1),
+             applied(2_000_000, 1_000_000, True, 2)]
     got = wire.read_applied(wire.encode_applied(2_000_000, steps))
     assert same_steps(got, steps)
     assert [s.fresh for s in got] == [True, False, False]

@@ -12,8 +12,8 @@ encoder quantises the joint position to its resolution r [rad per count] (after 
 noise), and the driver estimates the velocity from successive readings, filtered first order
 with time constant τ [s]::
 
-    q_meas,k = r round(q_k / r)
-    d_k = (q_meas,k − q_meas,k−1) / T,    q̇_meas,k = q̇_meas,k−1 + a (d_k − q̇_meas,k−1),    a = T / (τ + T)
+    q_meas,k = r round(q_k / r),    d_k = (q_meas,k − q_meas,k−1) / T
+    q̇_meas,k = q̇_meas,k−1 + a (d_k − q̇_meas,k−1),    a = T / (τ + T)
 
 (τ = 0: the raw difference). The quantisation error is uniform within ±r/2 (σ = r/√12 per
 reading); the difference carries it as up to r/T (2π/2²⁰ rad and 1 ms: 6 mrad/s), is the
@@ -55,7 +55,8 @@ class PositionEncoder:
         if not (np.isfinite(self.resolution) and self.resolution > 0.0):
             raise ValueError(f'resolution must be finite and > 0, got {self.resolution}')
         if not (np.isfinite(self.velocity_filter) and self.velocity_filter >= 0.0):
-            raise ValueError(f'velocity_filter must be finite and >= 0, got {self.velocity_filter}')
+            raise ValueError(f'velocity_filter must be finite and >= 0, got '
+                             f'{self.velocity_filter}')
 
 
 class Encoder:

@@ -162,7 +162,7 @@ class PlantNode(Node):
         self.watchdog = Watchdog(self.command_timeout)
 
         self.rejections = RejectionCounter(self.get_logger().warning)
-        self.commands: Dict[int, TorqueReading] = {}   # by stamp [ns] (lockstep: the answer to t_k)
+        self.commands: Dict[int, TorqueReading] = {}   # by stamp [ns] (lockstep: answers to t_k)
         self.latest: Optional[TorqueReading] = None   # realtime: the newest valid command
         self.latest_wall = 0.0
         self.effort = np.zeros(self.nominal.n)   # applied over the step before the current one
@@ -174,7 +174,8 @@ class PlantNode(Node):
         self.status = PlantStatus(mode=self.mode)
         self.status_wall = time.monotonic()
         self.status_steps = 0
-        self.measured: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}   # by stamp: x not in a batch yet
+        # by stamp [ns]: the measured states not in a batch yet
+        self.measured: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
         self.applied: list = []   # the steps since the last batch, each waiting for its end state
         self.truth: list = []     # the ground truth of those steps
         self.get_logger().info(
@@ -213,10 +214,11 @@ class PlantNode(Node):
         noise_q = declare(self, 'encoder_noise_position', 0.0, 'σ of measured q [rad]', (0.0, 1.0))
         noise_qd = declare(self, 'encoder_noise_velocity', 0.0, 'σ of measured q̇ [rad/s]', (0.0, 10.0))
         resolution = declare(self, 'encoder_resolution', 0.0, 'position-only measurement: the '
-                             'encoder resolution [rad per count], q̇ estimated from the positions '
-                             '(0: q̇ measured)', (0.0, 0.1))
-        velocity_filter = declare(self, 'velocity_filter', 0.0, "position-only measurement: the "
-                                  "driver's velocity filter time constant [s] (0: none)", (0.0, 1.0))
+                             'encoder resolution [rad per count], q̇ estimated from the '
+                             'positions (0: q̇ measured)', (0.0, 0.1))
+        velocity_filter = declare(self, 'velocity_filter', 0.0, 'position-only measurement: the '
+                                  "driver's velocity filter time constant [s] (0: none)",
+                                  (0.0, 1.0))
         initial_q = declare(self, 'initial_position', [], 'q(0) [rad] (empty: plant default)',
                             array_type=float)
         initial_qd = declare(self, 'initial_velocity', [], 'q̇(0) [rad/s] (empty: zeros)',
