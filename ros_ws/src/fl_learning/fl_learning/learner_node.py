@@ -97,6 +97,7 @@ class LearnerNode(Node):
         self.rejections = RejectionCounter(self.get_logger().warning)
         self.samples_received = 0
         self.samples_rejected = 0
+        self.said_missed = False        # a sample waited for never came: logged once
         self.predict_times: List[float] = []
         self.last_x = None              # the newest usable sample's X: where predictions are timed
         self.next_status = 0
@@ -137,6 +138,13 @@ class LearnerNode(Node):
                 self._publish(version)
             if sample.usable:
                 self.last_x = sample.x
+        missed = self.core.missed(index) if readings else None
+        if missed is not None and not self.said_missed:
+            self.said_missed = True
+            self.get_logger().error(
+                f'sample {missed} never came before sample {index}, and this '
+                f'learner waits for it: the dataset makes the samples of every n-th step only (its '
+                f'learn_stride must divide this learner\'s, {self.core.stride}), or one was lost')
 
     def _publish(self, version: ModelVersion) -> None:
         """Send ``version`` (its stamp: the end of the samples it may hold)."""

@@ -159,6 +159,13 @@ class ScheduledLearner:
             else:
                 return made
 
+    def missed(self, index: int) -> Optional[int]:
+        """In order, once sample ``index`` has arrived: the earlier sample this learner waits for
+        and has not received, which a source sending in index order will never send (None: no
+        such sample)."""
+        needed = self._first_needed()
+        return needed if self.in_order and needed < index and needed not in self._queue else None
+
     def _first_needed(self) -> int:
         """The next sample on the stride that is neither absorbed nor before the first offered."""
         start = max(self._through + 1, self._origin or 0)

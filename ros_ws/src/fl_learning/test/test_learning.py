@@ -98,3 +98,17 @@ def test_paused_learning_and_reset_keep_the_versions_coming():
     scheduled.reset()
     [forgotten] = offer(scheduled, range(20, 30))
     assert forgotten.samples_absorbed == 10      # the ten since the reset, nothing before
+
+
+def test_a_sample_waited_for_that_was_passed_is_named():
+    """In order on stride 4, samples 0 and 8 arrive: 4 never will (the source sends in order),
+    and the learner says which; with 4 in between, or out of order, nothing is missed."""
+    gap = learner(stride=4)
+    offer(gap, [0, 8])
+    assert gap.missed(8) == 4
+    complete = learner(stride=4)
+    offer(complete, [0, 4, 8])
+    assert complete.missed(8) is None
+    late = learner(stride=4, in_order=False)
+    offer(late, [0, 8])
+    assert late.missed(8) is None
