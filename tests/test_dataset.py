@@ -18,6 +18,7 @@ from std_msgs.msg import Header
 
 from fl_learning import qos, topics
 from fl_learning.conversions import time_msg
+from fl_learning.transitions import MISSING
 from fl_sim.description import iiwa7_urdf
 from support import spin_until
 from support.malformed import JOINTS
@@ -132,12 +133,11 @@ def test_steps_whose_report_never_came_are_counted(processes, ros_node, tmp_path
     process, feed = start_dataset(processes, ros_node, tmp_path, 5, window=1)
     for k in (0, 1, 4):
         feed.applied(k)
-    missing = 'missing steps (no report of what the drive did)'
 
     def counted() -> bool:
         last = feed.status[-1] if feed.status else None
         counts = {} if last is None else dict(zip(last.drop_reasons, last.drop_counts))
-        return counts.get(missing) == 2
+        return counts.get(MISSING) == 2
     assert spin_until(ros_node, counted, 10.0), process.log()
     assert [stamp_of(s) for s in feed.samples] == [0, PERIOD_NS, 4 * PERIOD_NS]
 

@@ -40,14 +40,10 @@ from fl_learning.sample_window import (Sample, SampleWindow, in_sampled_window,
                                        transition_values)
 from fl_learning.settings import LearningSettings
 from fl_learning.intra_process import create_publisher, create_subscription
-from fl_learning.transitions import Applied
+from fl_learning.transitions import MISSING, Applied
 from fl_learning.validation import InvalidInput
 from fl_learning.input_bounds import InputBounds
 from fl_learning.wire import Wire
-
-
-#: Drop reason of the steps whose report never came (a batch lost on the way).
-MISSING = 'missing steps (no report of what the drive did)'
 
 
 class DatasetNode(Node):

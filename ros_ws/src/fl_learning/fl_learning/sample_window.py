@@ -147,7 +147,7 @@ def in_sampled_window(index: int, stride: int, steps: int) -> bool:
 class SampleWindow:
     """Sliding windows of ``steps`` transitions: one sample per transition index, once complete.
 
-    Transitions may arrive in any order (realtime pairing); each index is taken once. Indices
+    Transitions may arrive in any order; each index is taken once. Indices
     more than ``horizon`` behind the newest are forgotten, and one arriving that late is ignored.
     """
 

@@ -15,6 +15,7 @@ import numpy as np
 
 HOLD = 'hold command (no controller command applied)'
 SATURATED = 'torque saturated over the step'
+MISSING = 'missing steps (no report of what the drive did)'   # a report lost on the way
 
 
 @dataclass(frozen=True)

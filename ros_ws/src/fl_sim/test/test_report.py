@@ -2,6 +2,7 @@
 
 import pytest
 
+from fl_learning.transitions import MISSING
 from fl_sim.report import (README_BEGIN, README_END, cpu_bound, pingpong_ratio, replace_section,
                            scenarios_wall, targets)
 
@@ -99,7 +100,7 @@ def test_unusable_samples_are_not_drops_but_missing_steps_and_recorder_losses_ar
     clean = metrics([1, 1, 1], dataset={'torque saturated over the step': 42})
     assert by_name({'gp': clean})['late or dropped messages'].met
     lossy = metrics([1, 1, 1], recorder_drops=2,
-                    dataset={'missing steps (no report of what the drive did)': 3})
+                    dataset={MISSING: 3})
     assert by_name({'gp': lossy})['late or dropped messages'].measured == '0 late, 5 dropped'
 
 
